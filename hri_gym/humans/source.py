@@ -1,0 +1,158 @@
+"""The `HumanSource` interface and the array-backed sources every recorded or scripted person uses."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+
+import numpy as np
+import numpy.typing as npt
+
+from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask, check_positions
+
+
+class HumanSource(ABC):
+    """A person beside the robot, streamed as 9-point skeletons.
+
+    Two views of the same person:
+
+    * :meth:`pose` is the true body at any time ``t`` (interpolated between stream frames); the
+      simulated body and the safety metrics use it. It is always complete.
+    * :meth:`observe` is what a camera running at :attr:`rate_hz` reports at time ``t``: the latest
+      frame delivered at or before ``t``, with a valid mask for lost joints and the camera-covered
+      flag. Predictors and safety filters must only use this view.
+    """
+
+    #: Stream rate in Hz (the thesis's camera: 30 Hz).
+    rate_hz: float = 30.0
+
+    @abstractmethod
+    def reset(self, seed: int | None = None) -> None:
+        """Restart the person's motion at ``t = 0``; ``seed`` fixes every random choice."""
+
+    @abstractmethod
+    def pose(self, t: float) -> HumanPose:
+        """True pose at ``t`` seconds since reset (complete, world frame, metres)."""
+
+    @abstractmethod
+    def observe(self, t: float) -> HumanPose:
+        """Sensor view at ``t``: latest delivered frame (its ``time`` is the capture time)."""
+
+    @property
+    def duration(self) -> float | None:
+        """Seconds of motion before the person holds still, or None when endless."""
+        return None
+
+    def close(self) -> None:  # noqa: B027 - optional hook, most sources hold nothing
+        """Release devices or files (live sources)."""
+
+
+def fill_gaps(positions: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Fill invalid joint samples by linear interpolation in time (holding at the ends).
+
+    Args:
+        positions: ``(T, 9, 3)`` array, entries of invalid samples are ignored.
+        valid: ``(T, 9)`` boolean mask.
+
+    Returns:
+        A complete ``(T, 9, 3)`` array.
+
+    Raises:
+        ValueError: if a joint is never valid, so there is nothing to fill from.
+    """
+    out = positions.copy()
+    frames = np.arange(positions.shape[0])
+    for j in range(N_JOINTS):
+        ok = valid[:, j]
+        if ok.all():
+            continue
+        if not ok.any():
+            raise ValueError(
+                f"joint {JOINT_NAMES[j]!r} is missing in every frame; a body cannot be built without "
+                "it (supply at least one valid sample of each of the 9 joints)"
+            )
+        for axis in range(3):
+            out[:, j, axis] = np.interp(frames, frames[ok], positions[ok, j, axis])
+    return out
+
+
+class ArrayHuman(HumanSource):
+    """Replays a ``(T, 9, 3)`` world-frame skeleton array as a stream.
+
+    Args:
+        poses: ``(T, 9, 3)`` joint positions in metres, world frame, ``JOINT_NAMES`` order.
+            NaN or infinite entries count as missing joints.
+        rate_hz: frame rate of ``poses`` in Hz.
+        mask: optional ``(T, 9)`` boolean mask, True where a joint was observed.
+        loop: replay from the start after the last frame instead of holding it.
+
+    Missing joints are interpolated in time for the true body (:meth:`pose`) and reported as
+    invalid by :meth:`observe`.
+    """
+
+    def __init__(
+        self,
+        poses: npt.ArrayLike,
+        rate_hz: float = 30.0,
+        mask: npt.ArrayLike | None = None,
+        loop: bool = False,
+    ) -> None:
+        self._set_frames(poses, mask)
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a positive finite number; got {rate_hz!r}")
+        self.rate_hz = float(rate_hz)
+        self.loop = bool(loop)
+
+    def _set_frames(self, poses: npt.ArrayLike, mask: npt.ArrayLike | None) -> None:
+        arr = check_positions(poses, "poses")
+        if arr.ndim != 3 or arr.shape[0] < 1:
+            raise ValueError(f"poses must have shape (T, 9, 3) with T >= 1; got {arr.shape}")
+        valid = check_mask(mask, arr.shape[:2], "mask") & np.isfinite(arr).all(axis=-1)
+        self._truth = fill_gaps(arr, valid)
+        self._valid = valid
+        self._truth.setflags(write=False)
+        self._valid.setflags(write=False)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self._truth.shape[0])
+
+    @property
+    def frames(self) -> np.ndarray:
+        """The complete ``(T, 9, 3)`` true frames (read-only)."""
+        return self._truth
+
+    @property
+    def valid(self) -> np.ndarray:
+        """The ``(T, 9)`` observed-joint mask (read-only)."""
+        return self._valid
+
+    @property
+    def duration(self) -> float | None:
+        return None if self.loop else (self.n_frames - 1) / self.rate_hz
+
+    def reset(self, seed: int | None = None) -> None:
+        """Array replay has no randomness; subclasses that generate frames override this."""
+
+    def _index(self, k: int) -> int:
+        if self.loop:
+            return k % self.n_frames
+        return min(max(k, 0), self.n_frames - 1)
+
+    def pose(self, t: float) -> HumanPose:
+        s = max(float(t), 0.0) * self.rate_hz
+        k = math.floor(s)
+        w = s - k
+        a = self._truth[self._index(k)]
+        b = self._truth[self._index(k + 1)]
+        return HumanPose(a + w * (b - a), time=t)
+
+    def frame_index(self, t: float) -> int:
+        """Index of the latest frame captured at or before ``t`` (unwrapped)."""
+        # The small epsilon keeps t = k / rate on frame k despite rounding.
+        return max(math.floor(float(t) * self.rate_hz + 1e-9), 0)
+
+    def observe(self, t: float) -> HumanPose:
+        k = self.frame_index(t)
+        i = self._index(k)
+        return HumanPose(self._truth[i], self._valid[i], time=k / self.rate_hz)
