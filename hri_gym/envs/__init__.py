@@ -1,0 +1,1 @@
+"""The registered environments: one module per version, sharing `HRIEnv`."""

@@ -43,6 +43,13 @@ class HumanSource(ABC):
         """Seconds of motion before the person holds still, or None when endless."""
         return None
 
+    def positions_at(self, t: float) -> np.ndarray:
+        """The true ``(9, 3)`` joint positions at ``t``, without building a :class:`HumanPose`.
+
+        The simulation calls this every control tick; sources override it with a fast path.
+        """
+        return self.pose(t).positions
+
     def close(self) -> None:  # noqa: B027 - optional hook, most sources hold nothing
         """Release devices or files (live sources)."""
 
@@ -139,13 +146,26 @@ class ArrayHuman(HumanSource):
             return k % self.n_frames
         return min(max(k, 0), self.n_frames - 1)
 
-    def pose(self, t: float) -> HumanPose:
-        s = max(float(t), 0.0) * self.rate_hz
-        k = math.floor(s)
+    def keyframes(self, t: float) -> tuple[int, np.ndarray, np.ndarray, float] | None:
+        s = max(t, 0.0) * self.rate_hz
+        k = int(s)
+        n = self._truth.shape[0]
+        if self.loop:
+            return k, self._truth[k % n], self._truth[(k + 1) % n], s - k
+        if k + 1 < n:
+            return k, self._truth[k], self._truth[k + 1], s - k
+        return n - 1, self._truth[n - 1], self._truth[n - 1], 0.0
+
+    def positions_at(self, t: float) -> np.ndarray:
+        s = max(t, 0.0) * self.rate_hz
+        k = int(s)
         w = s - k
         a = self._truth[self._index(k)]
         b = self._truth[self._index(k + 1)]
-        return HumanPose(a + w * (b - a), time=t)
+        return a + w * (b - a)
+
+    def pose(self, t: float) -> HumanPose:
+        return HumanPose(self.positions_at(t), time=t)
 
     def frame_index(self, t: float) -> int:
         """Index of the latest frame captured at or before ``t`` (unwrapped)."""

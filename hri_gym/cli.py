@@ -1,0 +1,141 @@
+"""The `hri-gym` command: run an episode and write its video, plot and CSV; list and fetch data."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+ENV_IDS = {"static": "hri_gym/StaticTarget-v0", "pick_place": "hri_gym/PickPlace-v0"}
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hri-gym",
+        description="Human-aware collision avoidance for robot arms. With no command, runs the "
+        "demo episode (`run`): a Panda holds a target while a person walks up to it.",
+    )
+    sub = parser.add_subparsers(dest="command")
+
+    run = sub.add_parser("run", help="run an episode; write a video, a distance plot and a CSV")
+    run.add_argument("--env", choices=sorted(ENV_IDS), default="static", help="task (default: static)")
+    run.add_argument("--human", default=None,
+                     help="scripted scenario or recorded clip (default: the env's own; see `hri-gym scenarios`)")
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seconds", type=float, default=None, help="episode length (default: the registered limit)")
+    run.add_argument("--out", type=Path, default=Path("hri_gym_runs"), help="output folder")
+    run.add_argument("--no-video", action="store_true", help="skip rendering (much faster)")
+    run.add_argument("--camera", default="overview", choices=["overview", "side", "top"])
+    run.add_argument("--video-fps", type=float, default=25.0)
+    run.add_argument("--d-safe", type=float, nargs=3, metavar=("ARMS", "TORSO", "HEAD"), default=None,
+                     help="safe distances in metres (default: 0.4 0.5 0.6)")
+
+    sub.add_parser("scenarios", help="list the scripted human scenarios")
+
+    data = sub.add_parser("data", help="recorded human-motion data")
+    data_sub = data.add_subparsers(dest="data_command", required=True)
+    listing = data_sub.add_parser("list", help="list the clips found in the data folder")
+    listing.add_argument("--root", type=Path, default=None, help="data folder (default: $HRI_GYM_DATA or the cache)")
+    listing.add_argument("--dataset", choices=["buetepage", "thumm"], default=None)
+    download = data_sub.add_parser("download", help="download the original recordings into the user cache")
+    download.add_argument("--dataset", choices=["buetepage", "thumm", "all"], default="all")
+    download.add_argument("--dest", type=Path, default=None, help="target folder (default: the user cache)")
+    return parser
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    if not args.no_video:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    import gymnasium as gym
+
+    import hri_gym  # noqa: F401  (registers the environments)
+    from hri_gym.plots import plot_distances, write_video
+    from hri_gym.policies import GoToTarget, PickPlaceSequencer
+    from hri_gym.rollout import run_episode
+
+    env_id = ENV_IDS[args.env]
+    kwargs: dict = {"render_mode": None if args.no_video else "rgb_array", "camera": args.camera}
+    if args.human:
+        kwargs["human"] = args.human
+    if args.d_safe:
+        kwargs["d_safe"] = dict(zip(("arms", "torso", "head"), args.d_safe, strict=True))
+    env = gym.make(env_id, **kwargs)
+    base = env.unwrapped
+    policy = GoToTarget() if args.env == "static" else PickPlaceSequencer()
+    steps = None if args.seconds is None else round(args.seconds / base.dt)
+    every = 0 if args.no_video else max(1, round(1.0 / (base.dt * args.video_fps)))
+    human_name = args.human or base.default_human
+    label = f"{args.env}_{human_name.replace('/', '-')}_seed{args.seed}"
+    out = args.out / label
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"running {env_id} with human {human_name!r}, seed {args.seed} (no safety filter)...")
+    start = time.perf_counter()
+    record = run_episode(env, policy, seed=args.seed, max_steps=steps, render_every=every)
+    wall = time.perf_counter() - start
+    env.close()
+    csv_path = record.write_csv(out / "distances.csv")
+    plot_path = plot_distances(record, out / "distances.png", title=f"{env_id}, human {human_name}, seed {args.seed}")
+    summary = record.summary
+    assert summary is not None
+    sim = record.rows[-1]["time"]
+    print(f"simulated {sim:.1f} s in {wall:.1f} s wall time")
+    print("region  min distance [m]  safe distance [m]  time inside [s]")
+    for r in ("arms", "torso", "head"):
+        print(f"{r:6s}  {summary.min_distance[r]:16.3f}  {base.d_safe[r]:17.2f}  {summary.time_unsafe[r]:15.2f}")
+    print(f"steps with robot-human contact: {summary.collision_steps}")
+    if "places" in record.rows[-1]:
+        print(f"picks {int(record.rows[-1]['picks'])}, places {int(record.rows[-1]['places'])}")
+    print(f"wrote {csv_path}")
+    print(f"wrote {plot_path}")
+    if record.frames:
+        video = write_video(record.frames, out / "episode.mp4", fps=1.0 / (base.dt * every))
+        print(f"wrote {video}")
+    return 0
+
+
+def _cmd_scenarios() -> int:
+    from hri_gym.humans.scripted import SCENARIOS
+
+    for name, scenario in SCENARIOS.items():
+        doc = (getattr(scenario, "description", None) or "").strip().splitlines()
+        print(f"{name:22s} {doc[0] if doc else ''}")
+    return 0
+
+
+def _cmd_data(args: argparse.Namespace) -> int:
+    from hri_gym.humans import datasets
+
+    if args.data_command == "list":
+        clips = datasets.list_clips(args.root, dataset=args.dataset)
+        for clip in clips:
+            print(clip)
+        print(f"{len(clips)} clips in {datasets.data_root(args.root)}", file=sys.stderr)
+        return 0
+    names = ["buetepage", "thumm"] if args.dataset == "all" else [args.dataset]
+    for name in names:
+        path = datasets.download(name, args.dest, progress=lambda msg: print(msg, file=sys.stderr))
+        print(f"{name}: {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command in (None, "run"):
+            if args.command is None:
+                args = _parser().parse_args(["run", *(argv or [])])
+            return _cmd_run(args)
+        if args.command == "scenarios":
+            return _cmd_scenarios()
+        if args.command == "data":
+            return _cmd_data(args)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"hri-gym: error: {err}", file=sys.stderr)
+        return 2
+    return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

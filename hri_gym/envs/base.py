@@ -1,0 +1,491 @@
+"""The shared environment: Panda and person in MuJoCo, the control loop, safety metrics in `info`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
+from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
+from hri_gym.humans.registry import make_human
+from hri_gym.humans.skeleton import N_JOINTS, HumanPose
+from hri_gym.humans.source import HumanSource
+from hri_gym.metrics import SafetyMetrics, check_d_safe
+from hri_gym.robot.model import RobotLimits, RobotModel
+
+ACTION_MODES = ("ee_velocity", "joint_velocity")
+N_ARM = 7
+
+
+class ControlTick:
+    """What an action filter sees at one control tick (one object, refreshed every tick).
+
+    Attributes:
+        time: simulation time in seconds.
+        dt: control period in seconds.
+        q: ``(7,)`` joint positions (rad).
+        qd: ``(7,)`` measured joint velocities (rad/s).
+        qd_nominal: ``(7,)`` the policy's joint velocity for this tick (rad/s), before limits.
+        v_nominal: ``(3,)`` the policy's end-effector velocity (m/s), or None in joint mode.
+        qd_previous: ``(7,)`` the joint velocity commanded at the previous tick (rad/s).
+        human: the latest camera frame of the person (never the true pose).
+    """
+
+    __slots__ = ("dt", "human", "q", "qd", "qd_nominal", "qd_previous", "time", "v_nominal")
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.time = 0.0
+        self.q = np.zeros(N_ARM)
+        self.qd = np.zeros(N_ARM)
+        self.qd_nominal = np.zeros(N_ARM)
+        self.qd_previous = np.zeros(N_ARM)
+        self.v_nominal: np.ndarray | None = None
+        self.human: HumanPose | None = None
+
+
+class ActionFilter(Protocol):
+    """Called at every control tick with the nominal command; returns the joint velocity to send."""
+
+    def __call__(self, tick: ControlTick) -> np.ndarray: ...
+
+
+def _finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or infinite values: {arr!r}")
+    return arr
+
+
+class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Base class of the hri-gym environments (see the registered subclasses for the tables).
+
+    Args:
+        human: a scripted scenario name, a recorded clip name (``"buetepage/..."``,
+            ``"thumm/..."``), or any :class:`~hri_gym.humans.HumanSource`.
+        d_safe: safe distance per region in metres, ``{"arms": ..., "torso": ..., "head": ...}``;
+            regions left out keep their defaults.
+        perception: camera effects applied to what policies and filters see.
+        action_mode: ``"ee_velocity"`` (Cartesian end-effector velocity, m/s) or
+            ``"joint_velocity"`` (rad/s).
+        policy_hz: policy rate; ``dt = 1 / policy_hz`` is one ``step``.
+        control_hz: control (and physics) rate; the action filter runs at this rate.
+        max_ee_speed: bound of the Cartesian action in m/s.
+        entities: robot points whose distance to the person is measured (``"ee"``, ``"hand"``,
+            ``"joint5"``, ``"joint6"``, ``"joint7"``).
+        render_mode: ``"rgb_array"`` or None.
+        camera: scene camera used for rendering (``"overview"``, ``"side"``, ``"top"``).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    default_d_safe: Mapping[str, float] = {"arms": 0.4, "torso": 0.5, "head": 0.6}
+    default_human = "approach_stay_leave"
+    #: Gain (1/s) of the orientation servo that keeps the gripper's attitude in Cartesian mode.
+    orientation_gain = 5.0
+    #: Damping (m) of the damped least-squares resolution of Cartesian velocities.
+    dls_damping = 0.05
+
+    def __init__(
+        self,
+        human: str | HumanSource | None = None,
+        d_safe: Mapping[str, float] | None = None,
+        perception: PerceptionModel | None = None,
+        action_mode: str = "ee_velocity",
+        policy_hz: float = 50.0,
+        control_hz: float = 1000.0,
+        max_ee_speed: float = 0.5,
+        entities: tuple[str, ...] = ("ee",),
+        render_mode: str | None = None,
+        camera: str = "overview",
+        width: int = 480,
+        height: int = 360,
+    ) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}; got {action_mode!r}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
+        for name, rate in (("policy_hz", policy_hz), ("control_hz", control_hz)):
+            if not (math.isfinite(rate) and rate > 0):
+                raise ValueError(f"{name} must be a positive frequency in Hz; got {rate!r}")
+        ratio = control_hz / policy_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"control_hz ({control_hz}) must be a whole multiple of policy_hz ({policy_hz})"
+            )
+        if not (math.isfinite(max_ee_speed) and max_ee_speed > 0):
+            raise ValueError(f"max_ee_speed must be positive (m/s); got {max_ee_speed!r}")
+
+        self.action_mode = action_mode
+        self.control_dt = 1.0 / control_hz
+        self.n_substeps = round(ratio)
+        self.dt = self.n_substeps * self.control_dt
+        self.max_ee_speed = float(max_ee_speed)
+        self.render_mode = render_mode
+        self.camera = camera
+        self.width, self.height = int(width), int(height)
+        self.metadata = {**self.metadata, "render_fps": round(policy_hz)}
+
+        source = make_human(self.default_human if human is None else human)
+        self.human: HumanSource = PerceivedHuman(source, perception) if perception else source
+        self.d_safe = check_d_safe(d_safe, self.default_d_safe)
+
+        self.robot = RobotModel.panda()
+        self.limits: RobotLimits = self.robot.limits
+        self.model = self._build_model()
+        self.model.opt.timestep = self.control_dt
+        self.data = mujoco.MjData(self.model)
+        self._scratch = mujoco.MjData(self.model)
+        self.metrics = SafetyMetrics(entities=entities, d_safe=self.d_safe)
+        self.entities = self.metrics.entities
+        self._index_model()
+
+        self.action_filter: ActionFilter | None = None
+        self._tick = ControlTick(self.control_dt)
+        self._renderer: mujoco.Renderer | None = None
+        self._set_spaces()
+
+    # -- subclass hooks -------------------------------------------------------------------------
+
+    def _build_model(self) -> mujoco.MjModel:
+        raise NotImplementedError
+
+    def _task_observation(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _task_observation_size(self) -> int:
+        raise NotImplementedError
+
+    def _task_reset(self) -> None:
+        raise NotImplementedError
+
+    def _task_update(self) -> tuple[float, bool, dict[str, Any]]:
+        """Advance the task after a policy step: (reward, terminated, task info)."""
+        raise NotImplementedError
+
+    def _initial_configuration(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def current_target(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _gripper_command(self, action: np.ndarray) -> float | None:
+        return None
+
+    @property
+    def n_extra_actions(self) -> int:
+        return 0
+
+    # -- set-up ---------------------------------------------------------------------------------
+
+    def _index_model(self) -> None:
+        m = self.model
+        joint_ids = [m.joint(f"joint{i}").id for i in range(1, N_ARM + 1)]
+        self._qpos_idx = np.array([m.jnt_qposadr[j] for j in joint_ids])
+        self._qvel_idx = np.array([m.jnt_dofadr[j] for j in joint_ids])
+        self._act_idx = np.array([m.actuator(f"act_joint{i}").id for i in range(1, N_ARM + 1)])
+        self._ee_site = m.site("ee_site").id
+        self._entity_sites = np.array([m.site(f"{e}_site").id for e in self.entities])
+        # The arm's joints, dofs and actuators come first and in order: index them by one slice.
+        for idx in (self._qpos_idx, self._qvel_idx, self._act_idx):
+            if not np.array_equal(idx, np.arange(N_ARM)):
+                raise RuntimeError("the Panda's arm joints and actuators must come first in the model")
+        self._arm = slice(0, N_ARM)
+        self._jacp = np.zeros((3, m.nv))
+        self._jacr = np.zeros((3, m.nv))
+        self._jac6 = np.zeros((6, N_ARM))
+        self._twist = np.zeros(6)
+        self._sol = np.zeros(6)
+        self._rot_err = np.zeros((3, 3))
+        self._jjt = np.zeros((6, 6))
+        self._damping_eye = self.dls_damping**2 * np.eye(6)
+        self._qd_max = self.limits.qd_max.copy()
+        self._dqd_max = self.limits.qdd_max * self.control_dt
+        self._robot_geoms = robot_geom_mask(m)
+        self._human_geoms = human_geom_mask(m)
+        self.body = HumanBody(m)
+
+    def _set_spaces(self) -> None:
+        if self.action_mode == "ee_velocity":
+            low = np.full(3, -self.max_ee_speed)
+        else:
+            low = -self.limits.qd_max.copy()
+        if self.n_extra_actions:
+            low = np.concatenate([low, -np.ones(self.n_extra_actions)])
+        self.action_space = gym.spaces.Box(low.astype(np.float32), -low.astype(np.float32))
+        n_obs = 7 + 7 + 3 + 3 + self._task_observation_size() + N_JOINTS * 3 + N_JOINTS + 1
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float64)
+
+    # -- state accessors ------------------------------------------------------------------------
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.data.qpos[self._qpos_idx].copy()
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.data.qvel[self._qvel_idx].copy()
+
+    @property
+    def ee_position(self) -> np.ndarray:
+        return self.data.site_xpos[self._ee_site].copy()
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    # -- Gymnasium API --------------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.human.reset(int(self.np_random.integers(2**31 - 1)))
+        mujoco.mj_resetData(self.model, self.data)
+        q0 = self._initial_configuration()
+        self.data.qpos[self._qpos_idx] = q0
+        self.data.ctrl[self._act_idx] = 0.0
+        self._task_reset()
+        mujoco.mj_forward(self.model, self.data)
+        self._ee_rot0 = self.data.site_xmat[self._ee_site].reshape(3, 3).copy()
+        self._qd_cmd = np.zeros(N_ARM)
+        self._human_frame_index = -1
+        self._body_frame = -1
+        self._contacts: list[tuple[str, str, float]] = []
+        self._update_human(0.0)
+        mujoco.mj_forward(self.model, self.data)
+        self._refresh_observed_human()
+        self.metrics.reset()
+        _, _, task_info = self._task_update()
+        info = self._info(task_info, collision=False)
+        return self._observation(), info
+
+    def step(self, action: npt.ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        act = np.asarray(action, dtype=float)
+        if act.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}; got {act.shape}")
+        if not np.isfinite(act).all():
+            raise ValueError(
+                f"action contains NaN or infinite values: {act!r}; the robot was not moved "
+                "(check the policy's output)"
+            )
+        act = np.clip(act, self.action_space.low, self.action_space.high)
+        gripper = self._gripper_command(act)
+        if gripper is not None:
+            self.data.ctrl[self._gripper_act] = gripper
+        motion = act[: act.shape[0] - self.n_extra_actions]
+        collision = False
+        contacts: list[tuple[str, str, float]] = []
+        for _ in range(self.n_substeps):
+            if self._control_tick(motion):
+                collision = True
+                contacts = self._human_contacts()
+        self._contacts = contacts
+        # mj_step leaves the kinematics one integration behind; bring them up to date once.
+        mujoco.mj_kinematics(self.model, self.data)
+        self._refresh_observed_human()
+        reward, terminated, task_info = self._task_update()
+        info = self._info(task_info, collision=collision)
+        return self._observation(), reward, terminated, False, info
+
+    # -- the control loop -----------------------------------------------------------------------
+
+    def _control_tick(self, motion: np.ndarray) -> bool:
+        """One control period: command, limits, physics. Returns True on robot-human contact."""
+        m, d = self.model, self.data
+        t = d.time
+        self._update_human(t)
+        if int(t * self.human.rate_hz + 1e-9) != self._human_frame_index:
+            self._refresh_observed_human()
+        if self.action_mode == "ee_velocity":
+            qd_nom = self._resolve_cartesian(motion)
+            v_nom: np.ndarray | None = motion
+        else:
+            qd_nom = motion
+            v_nom = None
+        if self.action_filter is not None:
+            tick = self._tick
+            tick.time = t
+            tick.q = d.qpos[self._arm]
+            tick.qd = d.qvel[self._arm]
+            tick.qd_nominal = qd_nom
+            tick.v_nominal = v_nom
+            tick.qd_previous = self._qd_cmd
+            qd_nom = np.asarray(self.action_filter(tick), dtype=float)
+            if qd_nom.shape != (N_ARM,) or not np.isfinite(qd_nom).all():
+                raise ValueError(
+                    f"the action filter returned {qd_nom!r}; it must return 7 finite joint "
+                    "velocities (rad/s)"
+                )
+        # The robot's own interface: velocity and acceleration limits on the command.
+        prev = self._qd_cmd
+        qd_cmd = np.minimum(np.maximum(qd_nom, -self._qd_max), self._qd_max)
+        qd_cmd = np.minimum(np.maximum(qd_cmd, prev - self._dqd_max), prev + self._dqd_max)
+        self._qd_cmd = qd_cmd
+        d.ctrl[self._arm] = qd_cmd
+        mujoco.mj_step(m, d)
+        if d.ncon:
+            geoms = d.contact.geom[: d.ncon]
+            robot = self._robot_geoms[geoms]
+            human = self._human_geoms[geoms]
+            return bool(((robot[:, 0] & human[:, 1]) | (robot[:, 1] & human[:, 0])).any())
+        return False
+
+    def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
+        """Damped least squares of ``[v; w]``, ``w`` holding the gripper's initial attitude."""
+        m, d = self.model, self.data
+        # MuJoCo's small dense-matrix routines: numpy's per-call cost is larger at this size.
+        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._ee_site)
+        jac = self._jac6
+        jac[:3] = self._jacp[:, :N_ARM]
+        jac[3:] = self._jacr[:, :N_ARM]
+        e = self._rot_err
+        mujoco.mju_mulMatMatT(e, d.site_xmat[self._ee_site].reshape(3, 3), self._ee_rot0)  # R R0^T
+        # Small-angle axis of the rotation that takes the current attitude back to the held one.
+        k = -0.5 * self.orientation_gain
+        twist = self._twist
+        twist[:3] = v
+        twist[3] = k * (e[2, 1] - e[1, 2])
+        twist[4] = k * (e[0, 2] - e[2, 0])
+        twist[5] = k * (e[1, 0] - e[0, 1])
+        a = self._jjt
+        mujoco.mju_mulMatMatT(a, jac, jac)
+        a += self._damping_eye
+        mujoco.mju_cholFactor(a, 0.0)
+        mujoco.mju_cholSolve(self._sol, a, twist)
+        qd = np.empty(N_ARM)
+        mujoco.mju_mulMatTVec(qd, jac, self._sol)
+        return qd
+
+    def _update_human(self, t: float) -> None:
+        """Pose the person's body for time ``t`` (every control tick)."""
+        keys = self.human.keyframes(t)
+        if keys is None:
+            self.body.update(self.model, self.data, self.human.positions_at(t))
+            return
+        k, a, b, w = keys
+        if k != self._body_frame:
+            self.body.set_keyframes(self.model, a, b)
+            self._body_frame = k
+        self.body.blend(self.data, w)
+
+    def _refresh_observed_human(self) -> None:
+        t = self.data.time
+        self._human_frame_index = int(t * self.human.rate_hz + 1e-9)
+        self._observed = self.human.observe(t)
+        self._tick.human = self._observed
+
+    def _human_contacts(self) -> list[tuple[str, str, float]]:
+        d = self.data
+        out = []
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact.geom1[i]), int(d.contact.geom2[i])
+            if self._robot_geoms[g1] and self._human_geoms[g2]:
+                out.append((self.model.geom(g1).name, self.model.geom(g2).name, float(d.contact.dist[i])))
+            elif self._robot_geoms[g2] and self._human_geoms[g1]:
+                out.append((self.model.geom(g2).name, self.model.geom(g1).name, float(d.contact.dist[i])))
+        return out
+
+    # -- observation and info -------------------------------------------------------------------
+
+    def _observation(self) -> np.ndarray:
+        d = self.data
+        ee = d.site_xpos[self._ee_site]
+        seen = self._observed
+        human = np.where(seen.valid[:, None], seen.positions, 0.0).ravel()
+        age = d.time - seen.time
+        return np.concatenate(
+            (
+                d.qpos[self._qpos_idx],
+                d.qvel[self._qvel_idx],
+                ee,
+                self.current_target() - ee,
+                self._task_observation(),
+                human,
+                seen.valid.astype(float),
+                (age,),
+            )
+        )
+
+    def _info(self, task_info: dict[str, Any], collision: bool) -> dict[str, Any]:
+        self._human_positions = self.human.positions_at(self.data.time)
+        points = self.data.site_xpos[self._entity_sites]
+        step = self.metrics.update(points, self._human_positions, collision=collision, time=self.time)
+        info: dict[str, Any] = {
+            "time": self.time,
+            **step,
+            "contacts": list(self._contacts),
+            "ee_position": self.ee_position,
+            "target": self.current_target().copy(),
+            "human_observed_time": self._observed.time,
+            "camera_covered": self._observed.camera_covered,
+            **task_info,
+        }
+        return info
+
+    # -- user hooks -----------------------------------------------------------------------------
+
+    def set_action_filter(self, action_filter: ActionFilter | None) -> None:
+        """Install ``action_filter`` to run at every control tick (None removes it)."""
+        self.action_filter = action_filter
+
+    def ik(self, target: npt.ArrayLike, q_start: npt.ArrayLike | None = None, iters: int = 300) -> np.ndarray:
+        """Joint positions placing the end-effector at ``target`` with the start pose's attitude.
+
+        Raises:
+            ValueError: if the target is out of reach (residual above 1 mm).
+        """
+        goal = _finite_vector(target, (3,), "target")
+        m, d = self.model, self._scratch
+        d.qpos[:] = 0.0
+        d.qpos[self._qpos_idx] = self.robot.q_home if q_start is None else np.asarray(q_start)
+        mujoco.mj_kinematics(m, d)
+        rot0 = d.site_xmat[self._ee_site].reshape(3, 3).copy()
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        lim = self.limits
+        for _ in range(iters):
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            err_p = goal - d.site_xpos[self._ee_site]
+            rot = d.site_xmat[self._ee_site].reshape(3, 3) @ rot0.T
+            err_r = -0.5 * np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+            if np.linalg.norm(err_p) < 1e-5 and np.linalg.norm(err_r) < 1e-4:
+                break
+            mujoco.mj_jacSite(m, d, jacp, jacr, self._ee_site)
+            jac = np.vstack((jacp[:, self._qvel_idx], jacr[:, self._qvel_idx]))
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), np.concatenate((err_p, err_r)))
+            q = np.clip(d.qpos[self._qpos_idx] + dq, lim.q_min + 1e-3, lim.q_max - 1e-3)
+            d.qpos[self._qpos_idx] = q
+        mujoco.mj_kinematics(m, d)
+        residual = float(np.linalg.norm(goal - d.site_xpos[self._ee_site]))
+        if residual > 1e-3:
+            raise ValueError(
+                f"target {goal.tolist()} is out of the Panda's reach with a downward gripper "
+                f"(IK residual {residual:.3f} m); choose a point about 0.3-0.8 m from the base"
+            )
+        return d.qpos[self._qpos_idx].copy()
+
+    # -- rendering ------------------------------------------------------------------------------
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        self._renderer.update_scene(self.data, camera=self.camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self.human.close()
+

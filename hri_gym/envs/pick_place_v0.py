@@ -1,0 +1,194 @@
+"""`hri_gym/PickPlace-v0`: the end-effector shuttles a cube between two points past a person."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from hri_gym.envs.base import HRIEnv
+from hri_gym.envs.scene import PickPlaceProps, build_scene
+
+#: Gripper opening (m per finger) at action -1 (open) ; +1 closes completely.
+FINGER_OPEN = 0.04
+
+
+class PickPlaceEnv(HRIEnv):
+    """Carry a cube back and forth between a pick and a place point (thesis experiment 4, 6.3.4).
+
+    The cube starts on a pedestal at ``pick``; once it has been carried to ``place`` and
+    released there, the two points swap roles, so the task shuttles the cube for the whole
+    episode. A person stands near the path (scenario ``beside_path`` by default).
+
+    **Action** (``action_mode="ee_velocity"``, default): ``Box(-1, 1)`` bounds scaled below, ``(4,)``
+
+    ===== ========================================================= ======
+    Index Meaning                                                   Unit
+    ===== ========================================================= ======
+    0-2   end-effector linear velocity (x, y, z), world             m/s
+    3     gripper: -1 fully open (4 cm per finger) ... +1 closed    --
+    ===== ========================================================= ======
+
+    With ``action_mode="joint_velocity"`` indices 0-6 are joint velocities (rad/s) and index 7
+    the gripper. Limits and rates as in :class:`StaticTargetEnv`.
+
+    **Observation**: ``Box(-inf, inf, (65,), float64)``
+
+    ====== ============================================================ ======
+    Index  Meaning                                                      Unit
+    ====== ============================================================ ======
+    0-6    joint positions q1..q7                                       rad
+    7-13   joint velocities                                             rad/s
+    14-16  end-effector position (world)                                m
+    17-19  current target - end-effector                                m
+    20     finger opening (per finger)                                  m
+    21-23  cube position (world)                                        m
+    24     1 when the gripper holds the cube, else 0                    --
+    25-27  destination point - cube                                     m
+    28-54  latest camera frame of the 9 joints, x y z each (0 if lost)  m
+    55-63  joint valid mask of that frame                               --
+    64     age of that frame                                            s
+    ====== ============================================================ ======
+
+    The current target is the cube while it is not being carried and the destination point
+    while it is.
+
+    **Reward**: ``-||target - end-effector||`` + 5 per pick + 10 per place.
+
+    **Info**: as in :class:`StaticTargetEnv`, plus ``picks``, ``places``, ``holding``,
+    ``carrying``, ``cube_position``, ``destination`` and ``cube_dropped``.
+
+    **Episode**: terminates if the cube falls off to the floor; truncated by the time limit set
+    at registration (2000 steps, 40 s at 50 Hz).
+
+    Args:
+        pick: cube centre at the pick point (m), default ``(0.6, 0.5, 0.4)`` (thesis).
+        place: cube centre at the place point (m), default ``(0.4, -0.5, 0.4)`` (thesis).
+        **kwargs: see :class:`~hri_gym.envs.base.HRIEnv`.
+    """
+
+    default_human = "beside_path"
+    default_pick = (0.6, 0.5, 0.4)
+    default_place = (0.4, -0.5, 0.4)
+    #: Where the gripper starts: above the middle of the path.
+    start_height = 0.15
+
+    def __init__(
+        self, pick: npt.ArrayLike | None = None, place: npt.ArrayLike | None = None, **kwargs: Any
+    ) -> None:
+        self.props = PickPlaceProps(
+            np.asarray(self.default_pick if pick is None else pick, dtype=float),
+            np.asarray(self.default_place if place is None else place, dtype=float),
+        )
+        self._points = (self.props.pick, self.props.place)
+        super().__init__(**kwargs)
+        m = self.model
+        self._gripper_act = m.actuator("act_gripper").id
+        self._cube_body = m.body("cube").id
+        self._cube_geom = m.geom("cube").id
+        self._cube_qpos = m.jnt_qposadr[m.joint("cube_free").id]
+        self._pedestals = (m.geom("pick_pedestal").id, m.geom("place_pedestal").id)
+        self._floor = m.geom("floor").id
+        fingers = [i for i in range(m.ngeom) if "finger" in (m.geom(i).name or "")]
+        bodies = sorted({int(m.geom_bodyid[g]) for g in fingers})
+        if len(bodies) != 2:
+            raise RuntimeError(f"expected two finger bodies in the Panda model; found {bodies}")
+        self._finger_geoms = [np.array([g for g in fingers if m.geom_bodyid[g] == b]) for b in bodies]
+        self._finger_qpos = np.array(
+            [m.jnt_qposadr[j] for j in range(m.njnt) if "finger" in (m.joint(j).name or "")]
+        )
+        middle = 0.5 * (self.props.pick + self.props.place)
+        middle[2] += self.start_height
+        self._q_start = self.ik(middle)
+
+    @property
+    def n_extra_actions(self) -> int:
+        return 1
+
+    def _build_model(self) -> mujoco.MjModel:
+        return build_scene(target=self.props.pick, props=self.props).compile()
+
+    def _initial_configuration(self) -> np.ndarray:
+        return self._q_start
+
+    def _gripper_command(self, action: np.ndarray) -> float | None:
+        return float(0.5 * FINGER_OPEN * (1.0 - action[-1]))
+
+    # -- task state -----------------------------------------------------------------------------
+
+    def _task_reset(self) -> None:
+        self._source = 0  # index into self._points of where the cube waits
+        self._carrying = False
+        self.picks = 0
+        self.places = 0
+        self._holding = False
+        self._dropped = False
+        d = self.data
+        d.qpos[self._cube_qpos : self._cube_qpos + 3] = self.props.pick
+        d.qpos[self._cube_qpos + 3 : self._cube_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
+        d.qpos[self._finger_qpos] = FINGER_OPEN
+        d.ctrl[self._gripper_act] = FINGER_OPEN
+
+    def _cube_touches(self) -> tuple[set[int], np.ndarray]:
+        d = self.data
+        touching: set[int] = set()
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact.geom1[i]), int(d.contact.geom2[i])
+            if g1 == self._cube_geom:
+                touching.add(g2)
+            elif g2 == self._cube_geom:
+                touching.add(g1)
+        return touching, d.xpos[self._cube_body].copy()
+
+    @property
+    def destination(self) -> np.ndarray:
+        return self._points[1 - self._source]
+
+    def current_target(self) -> np.ndarray:
+        if self._carrying:
+            return self.destination
+        return self.data.xpos[self._cube_body] if hasattr(self, "_cube_body") else self.props.pick
+
+    def _task_update(self) -> tuple[float, bool, dict[str, Any]]:
+        touching, cube = self._cube_touches()
+        self._holding = all(any(int(g) in touching for g in f) for f in self._finger_geoms)
+        reward = 0.0
+        on_source = self._pedestals[self._source] in touching
+        on_dest = self._pedestals[1 - self._source] in touching
+        if not self._carrying and self._holding and not on_source:
+            self._carrying = True
+            self.picks += 1
+            reward += 5.0
+        elif self._carrying and not self._holding and on_dest:
+            if np.linalg.norm((cube - self.destination)[:2]) < 0.04:
+                self._carrying = False
+                self._source = 1 - self._source
+                self.places += 1
+                reward += 10.0
+        elif self._carrying and not self._holding and on_source:
+            self._carrying = False  # put back where it came from
+        self._dropped = self._floor in touching or cube[2] < 0.1
+        target = self.current_target()
+        reward -= float(np.linalg.norm(target - self.data.site_xpos[self._ee_site]))
+        self.data.mocap_pos[self.model.body("target").mocapid[0]] = target
+        info = {
+            "picks": self.picks,
+            "places": self.places,
+            "holding": self._holding,
+            "carrying": self._carrying,
+            "cube_position": cube,
+            "destination": self.destination.copy(),
+            "cube_dropped": self._dropped,
+            "target_error": float(np.linalg.norm(target - self.data.site_xpos[self._ee_site])),
+        }
+        return reward, self._dropped, info
+
+    def _task_observation_size(self) -> int:
+        return 8
+
+    def _task_observation(self) -> np.ndarray:
+        cube = self.data.xpos[self._cube_body]
+        opening = float(self.data.qpos[self._finger_qpos].mean())
+        return np.concatenate(((opening,), cube, (float(self._holding),), self.destination - cube))

@@ -1,0 +1,284 @@
+"""The MuJoCo scene: the Panda, the floor, the person's kinematic body, and the task props."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from hri_gym.humans.skeleton import HEAD, L_HAND, L_SHOULDER, NECK, R_HAND, R_SHOULDER, SEGMENTS, TORSO
+from hri_gym.robot.model import PANDA_XML
+
+HUMAN_PREFIX = "human_"
+# Collision bits (see panda.xml): the robot's geoms have contype 3, so a geom with contype 0 and
+# conaffinity 2 touches the robot only. The person therefore collides with the robot (contacts
+# are reported) but not with the floor, the props or themselves.
+HUMAN_CONTYPE = 0
+HUMAN_CONAFFINITY = 2
+
+SEGMENT_RADII = (0.045, 0.05, 0.05, 0.045, 0.04, 0.045, 0.04)  # neck, shoulders, arms (m)
+HEAD_RADIUS = 0.1
+HAND_RADIUS = 0.045
+TORSO_HALF_DEPTH = 0.1
+_MIN_HALF = 1e-4
+
+HUMAN_RGBA = (0.85, 0.62, 0.45, 1.0)
+TARGET_RGBA = (0.1, 0.8, 0.2, 0.5)
+
+
+class HumanBody:
+    """The person's body in the scene, posed from a 9-point skeleton every control tick.
+
+    Parts, each a mocap body with one geom: a capsule per skeleton segment (thesis 5.2.1), a head
+    sphere, a torso box between the shoulders and below the neck, and a sphere per hand. Capsule
+    lengths and the torso box follow the skeleton exactly, so the drawn and colliding body is the
+    one the metrics measure.
+    """
+
+    SEGMENT_PARTS = tuple(f"seg{i}" for i in range(len(SEGMENTS)))
+    PARTS = (*SEGMENT_PARTS, "head", "torso", "left_hand", "right_hand")
+
+    @staticmethod
+    def add_to(spec: mujoco.MjSpec) -> None:
+        """Add the body's mocap bodies and geoms to ``spec``'s world body."""
+        capsule, sphere, box = (
+            mujoco.mjtGeom.mjGEOM_CAPSULE,
+            mujoco.mjtGeom.mjGEOM_SPHERE,
+            mujoco.mjtGeom.mjGEOM_BOX,
+        )
+        shapes = [(capsule, [r, 0.1, 0.0]) for r in SEGMENT_RADII]
+        shapes += [
+            (sphere, [HEAD_RADIUS, 0.0, 0.0]),
+            (box, [0.15, TORSO_HALF_DEPTH, 0.2]),
+            (sphere, [HAND_RADIUS, 0.0, 0.0]),
+            (sphere, [HAND_RADIUS, 0.0, 0.0]),
+        ]
+        for part, (kind, size) in zip(HumanBody.PARTS, shapes, strict=True):
+            body = spec.worldbody.add_body(name=HUMAN_PREFIX + part, mocap=True, pos=[3.0, 0.0, 1.0])
+            body.add_geom(
+                name=HUMAN_PREFIX + part,
+                type=kind,
+                size=size,
+                rgba=HUMAN_RGBA,
+                contype=HUMAN_CONTYPE,
+                conaffinity=HUMAN_CONAFFINITY,
+                group=1,
+            )
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        body_ids = [model.body(HUMAN_PREFIX + p).id for p in self.PARTS]
+        self.geom_ids = np.array([model.geom(HUMAN_PREFIX + p).id for p in self.PARTS])
+        self.mocap_ids = np.array([model.body_mocapid[b] for b in body_ids])
+        n_seg = len(SEGMENTS)
+        # MuJoCo numbers mocap bodies in the order they were added, so the parts are contiguous.
+        first = int(self.mocap_ids[0])
+        if not np.array_equal(self.mocap_ids, np.arange(first, first + len(self.PARTS))):
+            raise RuntimeError("the human's mocap bodies must be contiguous; build them with add_to")
+        self._seg = slice(first, first + n_seg)
+        self._head, self._torso, self._lhand, self._rhand = (int(i) for i in self.mocap_ids[n_seg:])
+        g0 = int(self.geom_ids[0])
+        if not np.array_equal(self.geom_ids, np.arange(g0, g0 + len(self.PARTS))):
+            raise RuntimeError("the human's geoms must be contiguous; build them with add_to")
+        self._seg_geoms = slice(g0, g0 + n_seg)
+        self._torso_geom = g0 + n_seg + 1
+        self._all = slice(first, first + len(self.PARTS))
+        self._seg_radius = np.array(SEGMENT_RADII)
+        # Linear maps from the 9 joints: part positions (segment midpoints, head, torso, hands)
+        # and part axes (the 7 segments, then shoulder line and spine for the torso box).
+        self._to_position = np.zeros((len(self.PARTS), 9))
+        self._to_axis = np.zeros((n_seg + 2, 9))
+        for i, (a, b) in enumerate(SEGMENTS):
+            self._to_position[i, [a, b]] = 0.5
+            self._to_axis[i, a], self._to_axis[i, b] = -1.0, 1.0
+        for i, joint in enumerate((HEAD, TORSO, L_HAND, R_HAND)):
+            self._to_position[n_seg + i, joint] = 1.0
+        self._to_axis[n_seg, [L_SHOULDER, R_SHOULDER]] = (-1.0, 1.0)
+        self._to_axis[n_seg + 1, [TORSO, NECK]] = (-1.0, 1.0)
+        self._torso_mat = np.empty(9)
+        model.geom_aabb[self._seg_geoms, 3:5] = self._seg_radius[:, None]
+
+    def part_states(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact part poses and sizes for a skeleton ``(9, 3)``.
+
+        Returns:
+            ``(11, 3)`` part positions, ``(8, 4)`` quaternions (7 segments then the torso box),
+            ``(8, 3)`` geom sizes (7 capsules then the box).
+        """
+        pos = self._to_position @ positions
+        axes = self._to_axis @ positions
+        seg = axes[:-2]
+        length = np.sqrt((seg * seg).sum(axis=1))
+        quat = np.zeros((len(SEGMENTS) + 1, 4))
+        # Quaternion taking +z onto the axis: (|s| + s_z, -s_y, s_x, 0), then normalised.
+        quat[:-1, 0] = length + seg[:, 2]
+        quat[:-1, 1] = -seg[:, 1]
+        quat[:-1, 2] = seg[:, 0]
+        norm = np.sqrt((quat[:-1] * quat[:-1]).sum(axis=1))
+        flipped = norm < 1e-9  # a segment pointing straight down, or of zero length
+        quat[:-1][flipped] = (0.0, 1.0, 0.0, 0.0)
+        norm[flipped] = 1.0
+        quat[:-1] /= norm[:, None]
+        size = np.zeros((len(SEGMENTS) + 1, 3))
+        size[:-1, 0] = self._seg_radius
+        size[:-1, 1] = np.maximum(0.5 * length, _MIN_HALF)
+        quat[-1], size[-1] = self._torso_frame(axes[-2:].tolist())
+        return pos, quat, size
+
+    def _torso_frame(self, axes: list[list[float]]) -> tuple[np.ndarray, tuple[float, float, float]]:
+        # Box axes: x along the shoulders, z up the spine (made orthogonal to x), y = z cross x.
+        (lx, ly, lz), (ux, uy, uz) = axes
+        width = math.sqrt(lx * lx + ly * ly + lz * lz)
+        if width > 1e-9:
+            lx, ly, lz = lx / width, ly / width, lz / width
+        else:
+            lx, ly, lz = 0.0, 1.0, 0.0
+        along = ux * lx + uy * ly + uz * lz
+        ux, uy, uz = ux - along * lx, uy - along * ly, uz - along * lz
+        height = math.sqrt(ux * ux + uy * uy + uz * uz)
+        if height > 1e-9:
+            ux, uy, uz = ux / height, uy / height, uz / height
+        else:
+            ux, uy, uz = 0.0, 0.0, 1.0
+        yx, yy, yz = uy * lz - uz * ly, uz * lx - ux * lz, ux * ly - uy * lx
+        self._torso_mat[:] = (lx, yx, ux, ly, yy, uy, lz, yz, uz)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self._torso_mat)
+        # The torso point lies midway between shoulders and hips, so the box spans hips to neck.
+        return quat, (max(0.5 * width, _MIN_HALF), TORSO_HALF_DEPTH, max(height, _MIN_HALF))
+
+    def _set_sizes(self, model: mujoco.MjModel, size: np.ndarray) -> None:
+        # MuJoCo culls contacts with the bounding sphere and box: keep them in step with the size.
+        n = len(SEGMENTS)
+        g, t = self._seg_geoms, self._torso_geom
+        model.geom_size[g] = size[:n]
+        model.geom_rbound[g] = size[:n, 1] + size[:n, 0]
+        model.geom_aabb[g, 5] = size[:n, 1] + size[:n, 0]
+        model.geom_size[t] = size[n]
+        model.geom_rbound[t] = float(np.linalg.norm(size[n]))
+        model.geom_aabb[t, 3:] = size[n]
+
+    def update(self, model: mujoco.MjModel, data: mujoco.MjData, positions: np.ndarray) -> None:
+        """Pose every part exactly from ``positions`` ``(9, 3)`` (world frame, metres)."""
+        pos, quat, size = self.part_states(positions)
+        data.mocap_pos[self._all] = pos
+        data.mocap_quat[self._seg] = quat[:-1]
+        data.mocap_quat[self._torso] = quat[-1]
+        self._set_sizes(model, size)
+
+    def set_keyframes(self, model: mujoco.MjModel, a: np.ndarray, b: np.ndarray) -> None:
+        """Prepare :meth:`blend` between two stream frames ``a`` and ``b`` ``(9, 3)``.
+
+        The parts are sized for the larger of the two frames, so between frames the drawn and
+        colliding body never falls short of the skeleton.
+        """
+        pos_a, quat_a, size_a = self.part_states(a)
+        pos_b, quat_b, size_b = self.part_states(b)
+        flip = (quat_a * quat_b).sum(axis=1) < 0.0  # same hemisphere for the blend
+        quat_b[flip] *= -1.0
+        self._pos_a, self._pos_d = pos_a, pos_b - pos_a
+        self._quat_a, self._quat_d = quat_a, quat_b - quat_a
+        self._set_sizes(model, np.maximum(size_a, size_b))
+
+    def blend(self, data: mujoco.MjData, w: float) -> None:
+        """Pose the parts a fraction ``w`` in [0, 1] of the way between the key frames.
+
+        Positions blend linearly (exactly as the skeleton's joints do); orientations by
+        normalised linear blending, which MuJoCo normalises when it reads mocap quaternions.
+        """
+        data.mocap_pos[self._all] = self._pos_a + w * self._pos_d
+        quat = self._quat_a + w * self._quat_d
+        data.mocap_quat[self._seg] = quat[:-1]
+        data.mocap_quat[self._torso] = quat[-1]
+
+
+@dataclass(frozen=True)
+class PickPlaceProps:
+    """Where the pick-and-place props go (world frame, metres).
+
+    Attributes:
+        pick: ``(3,)`` centre of the cube at the pick point.
+        place: ``(3,)`` centre of the cube at the place point.
+        cube_half: half edge of the cube.
+        cube_mass: kg.
+    """
+
+    pick: np.ndarray
+    place: np.ndarray
+    cube_half: float = 0.025
+    cube_mass: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("pick", "place"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (3,) or not np.isfinite(value).all():
+                raise ValueError(f"{name} must be a finite (x, y, z) point in metres; got {value!r}")
+            if value[2] - self.cube_half <= 0.0:
+                raise ValueError(f"{name} must be above the floor by more than the cube's half size")
+            object.__setattr__(self, name, value)
+
+
+def _add_pedestal(spec: mujoco.MjSpec, name: str, centre: np.ndarray, cube_half: float) -> None:
+    top = float(centre[2]) - cube_half
+    spec.worldbody.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.06, 0.06, 0.5 * top],
+        pos=[float(centre[0]), float(centre[1]), 0.5 * top],
+        rgba=[0.55, 0.55, 0.6, 1.0],
+    )
+
+
+def build_scene(
+    target: npt.ArrayLike | None = None,
+    props: PickPlaceProps | None = None,
+    timestep: float = 0.001,
+) -> mujoco.MjSpec:
+    """The scene as an editable spec: the Panda from :data:`PANDA_XML`, floor, lights, cameras,
+    the human body, a target marker, and (when ``props`` is given) the cube and two pedestals."""
+    spec = mujoco.MjSpec.from_file(str(PANDA_XML))
+    spec.option.timestep = timestep
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
+    world = spec.worldbody
+    world.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[4.0, 4.0, 0.05], rgba=[0.82, 0.84, 0.86, 1]
+    )
+    world.add_light(pos=[0.5, -1.0, 3.0], dir=[0.0, 0.3, -1.0], castshadow=False)
+    world.add_light(pos=[1.5, 1.5, 3.0], dir=[-0.3, -0.3, -1.0], castshadow=False)
+    world.add_camera(name="side", pos=[0.9, -3.2, 1.4], xyaxes=[1, 0, 0, 0, 0.25, 1])
+    world.add_camera(name="overview", pos=[2.9, -2.4, 2.0], xyaxes=[0.64, 0.77, 0, -0.33, 0.27, 0.9])
+    world.add_camera(name="top", pos=[0.9, 0.0, 4.0], xyaxes=[0, 1, 0, -1, 0, 0])
+    marker = world.add_body(name="target", mocap=True, pos=list(target) if target is not None else [0.5, 0, 0.5])
+    marker.add_geom(
+        name="target", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], rgba=TARGET_RGBA,
+        contype=0, conaffinity=0, group=2,
+    )
+    HumanBody.add_to(spec)
+    if props is not None:
+        _add_pedestal(spec, "pick_pedestal", props.pick, props.cube_half)
+        _add_pedestal(spec, "place_pedestal", props.place, props.cube_half)
+        cube = world.add_body(name="cube", pos=props.pick.tolist())
+        cube.add_freejoint(name="cube_free")
+        cube.add_geom(
+            name="cube", type=mujoco.mjtGeom.mjGEOM_BOX, size=[props.cube_half] * 3,
+            mass=props.cube_mass, rgba=[0.9, 0.2, 0.2, 1], friction=[1.5, 0.01, 0.001],
+        )
+    return spec
+
+
+def robot_geom_mask(model: mujoco.MjModel, prefix: str = "panda_") -> np.ndarray:
+    """Boolean ``(ngeom,)`` mask of the robot's geoms."""
+    return np.array([(model.geom(i).name or "").startswith(prefix) for i in range(model.ngeom)])
+
+
+def human_geom_mask(model: mujoco.MjModel) -> np.ndarray:
+    """Boolean ``(ngeom,)`` mask of the person's geoms."""
+    return np.array([(model.geom(i).name or "").startswith(HUMAN_PREFIX) for i in range(model.ngeom)])
+
+
+def names(model: mujoco.MjModel, geom_ids: Sequence[int]) -> list[str]:
+    return [model.geom(int(g)).name for g in geom_ids]

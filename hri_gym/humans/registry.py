@@ -1,0 +1,36 @@
+"""Turns a ``human=`` argument (scenario name, clip name or source) into a `HumanSource`."""
+
+from __future__ import annotations
+
+from hri_gym.humans.source import HumanSource
+
+RECORDED_PREFIXES = ("buetepage/", "thumm/")
+
+
+def make_human(human: str | HumanSource) -> HumanSource:
+    """Resolve ``human``: a :class:`HumanSource` as is, a recorded clip name
+    (``"buetepage/<action>/<stream>"``, ``"thumm/<task>/<n>"``) or a scripted scenario name.
+
+    Raises:
+        ValueError: for an unknown name (the message lists the scenarios) or another type.
+    """
+    if isinstance(human, HumanSource):
+        return human
+    if not isinstance(human, str):
+        raise ValueError(
+            f"human must be a scenario name, a recorded clip name or a HumanSource; got {type(human).__name__}"
+        )
+    if human.startswith(RECORDED_PREFIXES):
+        from hri_gym.humans.recorded import RecordedHuman
+
+        return RecordedHuman(human)
+    from hri_gym.humans.scripted import ScriptedHuman
+
+    # ScriptedHuman raises a ValueError listing the scenarios for an unknown name.
+    try:
+        return ScriptedHuman(human)
+    except ValueError as err:
+        raise ValueError(
+            f"{err} (recorded clips are named 'buetepage/<action>/<stream>' or 'thumm/<task>/<n>'; "
+            "`hri-gym data list` shows them)"
+        ) from None

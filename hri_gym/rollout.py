@@ -1,0 +1,106 @@
+"""Run an episode with a policy and keep what it measured: per-step rows, frames, a summary."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hri_gym.humans.skeleton import REGIONS
+from hri_gym.metrics import EpisodeSummary
+
+Policy = Callable[[np.ndarray, Mapping[str, Any]], np.ndarray]
+
+
+def step_row(info: Mapping[str, Any]) -> dict[str, float]:
+    """Flatten one step's ``info`` into a CSV row (metres, seconds)."""
+    row: dict[str, float] = {"time": float(info["time"])}
+    for r in REGIONS:
+        row[f"distance_{r}"] = float(info["distance"][r])
+    for r in REGIONS:
+        row[f"d_safe_{r}"] = float(info["d_safe"][r])
+    row["cost"] = float(info["cost"])
+    for r in REGIONS:
+        row[f"cost_{r}"] = float(info[f"cost_{r}"])
+    row["collision"] = float(info["collision"])
+    for axis, value in zip("xyz", info["ee_position"], strict=True):
+        row[f"ee_{axis}"] = float(value)
+    for axis, value in zip("xyz", info["target"], strict=True):
+        row[f"target_{axis}"] = float(value)
+    row["target_error"] = float(info.get("target_error", np.nan))
+    for key in ("picks", "places"):
+        if key in info:
+            row[key] = float(info[key])
+    return row
+
+
+@dataclass
+class EpisodeRecord:
+    """What one episode measured.
+
+    Attributes:
+        rows: one :func:`step_row` per step, the reset first.
+        frames: rendered RGB frames (when recording).
+        summary: safety summary from the env's metrics.
+        phases: the scripted person's named phases ``(name, start s, end s)``, if any.
+    """
+
+    rows: list[dict[str, float]] = field(default_factory=list)
+    frames: list[np.ndarray] = field(default_factory=list)
+    summary: EpisodeSummary | None = None
+    phases: list[tuple[str, float, float]] = field(default_factory=list)
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([row.get(name, np.nan) for row in self.rows])
+
+    def write_csv(self, path: str | Path) -> Path:
+        path = Path(path)
+        keys = list(self.rows[0]) if self.rows else []
+        for row in self.rows:
+            keys += [k for k in row if k not in keys]
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=keys)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        return path
+
+
+def run_episode(
+    env: gym.Env,
+    policy: Policy,
+    seed: int | None = None,
+    max_steps: int | None = None,
+    render_every: int = 0,
+) -> EpisodeRecord:
+    """Roll ``policy`` out in ``env`` until termination, truncation or ``max_steps``.
+
+    Args:
+        render_every: keep a frame every this many steps (0: no frames; needs
+            ``render_mode="rgb_array"``).
+    """
+    record = EpisodeRecord()
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    record.rows.append(step_row(info))
+    human = getattr(env.unwrapped, "human", None)
+    source = getattr(human, "source", human)
+    record.phases = list(getattr(source, "phases", []) or [])
+    if render_every:
+        record.frames.append(env.render())
+    steps = 0
+    while max_steps is None or steps < max_steps:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        steps += 1
+        record.rows.append(step_row(info))
+        if render_every and steps % render_every == 0:
+            record.frames.append(env.render())
+        if terminated or truncated:
+            break
+    record.summary = env.unwrapped.metrics.summary()
+    return record
