@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_scenarios()
         if args.command == "data":
             return _cmd_data(args)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, FileNotFoundError, RuntimeError) as err:
         print(f"hri-gym: error: {err}", file=sys.stderr)
         return 2
     return 1

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from hri_gym.envs.pick_place_v0 import approach_direction
+
 
 class GoToTarget:
     """Cartesian go-to-target law of the thesis, ``v = -eta (x - x_d)``, clipped to a speed.
@@ -40,9 +42,10 @@ class GoToTarget:
 class PickPlaceSequencer:
     """Scripted pick-and-place for ``PickPlace-v0`` (``ee_velocity`` mode).
 
-    Phases: over the cube, down, close until held, up, over the destination, down, open until
-    released, up; then again for the swapped points. It goes over the points at ``clearance``
-    so the open fingers come down around the cube.
+    Phases: to a point ``clearance`` before the cube along the gripper's approach direction
+    (see :func:`hri_gym.envs.pick_place_v0.approach_direction`), in onto the cube, close until
+    held, lift, before the destination, in, open until released, back out; then again for the
+    swapped points.
     """
 
     def __init__(self, clearance: float = 0.08, tolerance: float = 0.006, max_speed: float = 0.4) -> None:
@@ -58,7 +61,8 @@ class PickPlaceSequencer:
     def __call__(self, obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
         ee = np.asarray(info["ee_position"])
         target = np.asarray(info["target"])
-        above = target + (0.0, 0.0, self.clearance)
+        approach = approach_direction(target)
+        above = target - self.clearance * approach
         holding = bool(info["holding"])
         carrying = bool(info["carrying"])
         grip = 1.0 if carrying or self.phase in ("grasp", "lift") else -1.0
@@ -79,7 +83,7 @@ class PickPlaceSequencer:
             elif self._wait > 100:  # missed: open and try again from above
                 self.phase = "above"
         elif self.phase == "lift":
-            goal, grip = ee + (0.0, 0.0, 0.05), 1.0
+            goal, grip = target + (0.0, 0.0, 0.03), 1.0
             if carrying:
                 self.phase = "above"
         elif self.phase == "release":
@@ -88,7 +92,7 @@ class PickPlaceSequencer:
             if not carrying and self._wait > 10:
                 self.phase = "retreat"
         elif self.phase == "retreat":
-            goal, grip = ee + (0.0, 0.0, 0.05), -1.0
+            goal, grip = target - self.clearance * approach, -1.0
             self._wait += 1
             if self._wait > 30:
                 self.phase = "above"

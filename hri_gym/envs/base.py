@@ -83,6 +83,9 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
             ``"joint5"``, ``"joint6"``, ``"joint7"``).
         render_mode: ``"rgb_array"`` or None.
         camera: scene camera used for rendering (``"overview"``, ``"side"``, ``"top"``).
+        table_height: the robot stands on a table this high (m), as in the thesis's lab; the
+            floor, where named people stand, is at ``z = -table_height``. 0 puts the base on
+            the floor (then scripted people crouch to bring their heads near the targets).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -108,6 +111,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
         camera: str = "overview",
         width: int = 480,
         height: int = 360,
+        table_height: float = 0.8,
     ) -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}; got {action_mode!r}")
@@ -134,7 +138,10 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
         self.width, self.height = int(width), int(height)
         self.metadata = {**self.metadata, "render_fps": round(policy_hz)}
 
-        source = make_human(self.default_human if human is None else human)
+        if not (math.isfinite(table_height) and table_height >= 0):
+            raise ValueError(f"table_height must be finite and >= 0 metres; got {table_height!r}")
+        self.table_height = float(table_height)
+        source = make_human(self.default_human if human is None else human, floor_z=-self.table_height)
         self.human: HumanSource = PerceivedHuman(source, perception) if perception else source
         self.d_safe = check_d_safe(d_safe, self.default_d_safe)
 
@@ -179,6 +186,10 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _gripper_command(self, action: np.ndarray) -> float | None:
         return None
+
+    def _attitude_goal(self) -> np.ndarray:
+        """``(3, 3)`` world attitude the Cartesian controller holds the gripper at (the start's)."""
+        return self._ee_rot0
 
     @property
     def n_extra_actions(self) -> int:
@@ -340,7 +351,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
         return False
 
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
-        """Damped least squares of ``[v; w]``, ``w`` holding the gripper's initial attitude."""
+        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal."""
         m, d = self.model, self.data
         # MuJoCo's small dense-matrix routines: numpy's per-call cost is larger at this size.
         mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._ee_site)
@@ -348,7 +359,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
         jac[:3] = self._jacp[:, :N_ARM]
         jac[3:] = self._jacr[:, :N_ARM]
         e = self._rot_err
-        mujoco.mju_mulMatMatT(e, d.site_xmat[self._ee_site].reshape(3, 3), self._ee_rot0)  # R R0^T
+        mujoco.mju_mulMatMatT(e, d.site_xmat[self._ee_site].reshape(3, 3), self._attitude_goal())
         # Small-angle axis of the rotation that takes the current attitude back to the held one.
         k = -0.5 * self.orientation_gain
         twist = self._twist
@@ -437,39 +448,60 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
         """Install ``action_filter`` to run at every control tick (None removes it)."""
         self.action_filter = action_filter
 
-    def ik(self, target: npt.ArrayLike, q_start: npt.ArrayLike | None = None, iters: int = 300) -> np.ndarray:
-        """Joint positions placing the end-effector at ``target`` with the start pose's attitude.
+    def ik(
+        self,
+        target: npt.ArrayLike,
+        rotation: npt.ArrayLike | None = None,
+        q_start: npt.ArrayLike | None = None,
+        iters: int = 3000,
+    ) -> np.ndarray:
+        """Joint positions placing the end-effector at ``target`` (m) with attitude ``rotation``
+        (``(3, 3)`` world-frame matrix of the ee_site; default: the start pose's attitude).
 
         Raises:
-            ValueError: if the target is out of reach (residual above 1 mm).
+            ValueError: if the pose is out of reach (residual above 1 mm).
         """
         goal = _finite_vector(target, (3,), "target")
         m, d = self.model, self._scratch
         d.qpos[:] = 0.0
         d.qpos[self._qpos_idx] = self.robot.q_home if q_start is None else np.asarray(q_start)
         mujoco.mj_kinematics(m, d)
-        rot0 = d.site_xmat[self._ee_site].reshape(3, 3).copy()
+        rot_goal = (
+            d.site_xmat[self._ee_site].reshape(3, 3).copy()
+            if rotation is None
+            else _finite_vector(rotation, (3, 3), "rotation")
+        )
         jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         lim = self.limits
         for _ in range(iters):
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             err_p = goal - d.site_xpos[self._ee_site]
-            rot = d.site_xmat[self._ee_site].reshape(3, 3) @ rot0.T
+            rot = d.site_xmat[self._ee_site].reshape(3, 3) @ rot_goal.T
             err_r = -0.5 * np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+            if np.trace(rot) < 1.0:  # far from the goal attitude: the small-angle error stalls
+                err_r = err_r / max(np.linalg.norm(err_r), 1e-9)
             if np.linalg.norm(err_p) < 1e-5 and np.linalg.norm(err_r) < 1e-4:
                 break
             mujoco.mj_jacSite(m, d, jacp, jacr, self._ee_site)
             jac = np.vstack((jacp[:, self._qvel_idx], jacr[:, self._qvel_idx]))
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), np.concatenate((err_p, err_r)))
+            err = np.concatenate((err_p, err_r))
+            inv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-4 * np.eye(6))
+            # The redundant degree of freedom drifts towards mid-range, away from the limits.
+            centre = 0.02 * (0.5 * (lim.q_min + lim.q_max) - d.qpos[self._qpos_idx])
+            dq = inv @ err + (np.eye(N_ARM) - inv @ jac) @ centre
+            dq *= min(1.0, 0.2 / max(np.abs(dq).max(), 1e-12))
             q = np.clip(d.qpos[self._qpos_idx] + dq, lim.q_min + 1e-3, lim.q_max - 1e-3)
             d.qpos[self._qpos_idx] = q
         mujoco.mj_kinematics(m, d)
         residual = float(np.linalg.norm(goal - d.site_xpos[self._ee_site]))
-        if residual > 1e-3:
+        rot = d.site_xmat[self._ee_site].reshape(3, 3) @ rot_goal.T
+        angle = float(np.arccos(np.clip(0.5 * (np.trace(rot) - 1.0), -1.0, 1.0)))
+        if residual > 1e-3 or angle > 1e-2:
             raise ValueError(
-                f"target {goal.tolist()} is out of the Panda's reach with a downward gripper "
-                f"(IK residual {residual:.3f} m); choose a point about 0.3-0.8 m from the base"
+                f"target {goal.tolist()} is out of the Panda's reach with the gripper's attitude "
+                f"(IK residual {residual:.3f} m, {np.degrees(angle):.1f} deg); choose a point "
+                "about 0.3-0.8 m from the base"
             )
         return d.qpos[self._qpos_idx].copy()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
@@ -13,6 +14,32 @@ from hri_gym.envs.scene import PickPlaceProps, build_scene
 
 #: Gripper opening (m per finger) at action -1 (open) ; +1 closes completely.
 FINGER_OPEN = 0.04
+#: The gripper points away from the base and this far below horizontal (rad).
+GRIPPER_TILT = math.radians(45.0)
+
+
+def gripper_rotation(point: npt.ArrayLike, tilt: float = GRIPPER_TILT, out: np.ndarray | None = None) -> np.ndarray:
+    """Gripper attitude ``(3, 3)`` for a grasp at ``point``: its approach axis (z) points away
+    from the robot base's vertical axis and ``tilt`` below horizontal, its fingers close
+    horizontally (y).
+
+    The thesis's pick point, 0.78 m out at 0.4 m height, is out of the Panda's reach with a
+    gripper pointing down, and a fixed horizontal attitude drives the wrist into its limits on
+    the way to the place point; a radial, tilted grasp reaches the whole path.
+    """
+    x, y = float(point[0]), float(point[1])  # type: ignore[index]
+    r = math.hypot(x, y)
+    c, s = (x / r, y / r) if r > 1e-9 else (1.0, 0.0)
+    ct, st = math.cos(tilt), math.sin(tilt)
+    rot = np.empty((3, 3)) if out is None else out
+    # Columns: x = y_axis cross z_axis, y = (s, -c, 0), z = (ct c, ct s, -st).
+    rot[:] = ((st * c, s, ct * c), (st * s, -c, ct * s), (ct, 0.0, -st))
+    return rot
+
+
+def approach_direction(point: npt.ArrayLike, tilt: float = GRIPPER_TILT) -> np.ndarray:
+    """Unit ``(3,)`` direction the gripper moves along to grasp at ``point``."""
+    return gripper_rotation(point, tilt)[:, 2].copy()
 
 
 class PickPlaceEnv(HRIEnv):
@@ -72,8 +99,8 @@ class PickPlaceEnv(HRIEnv):
     default_human = "beside_path"
     default_pick = (0.6, 0.5, 0.4)
     default_place = (0.4, -0.5, 0.4)
-    #: Where the gripper starts: above the middle of the path.
-    start_height = 0.15
+    #: Where the gripper starts: this far above the middle of the path.
+    start_height = 0.1
 
     def __init__(
         self, pick: npt.ArrayLike | None = None, place: npt.ArrayLike | None = None, **kwargs: Any
@@ -99,19 +126,23 @@ class PickPlaceEnv(HRIEnv):
         self._finger_qpos = np.array(
             [m.jnt_qposadr[j] for j in range(m.njnt) if "finger" in (m.joint(j).name or "")]
         )
-        middle = 0.5 * (self.props.pick + self.props.place)
-        middle[2] += self.start_height
-        self._q_start = self.ik(middle)
+        start = 0.5 * (self.props.pick + self.props.place) + (0.0, 0.0, self.start_height)
+        self._q_start = self.ik(start, rotation=gripper_rotation(start))
+        self._rot_goal = np.empty((3, 3))
 
     @property
     def n_extra_actions(self) -> int:
         return 1
 
     def _build_model(self) -> mujoco.MjModel:
-        return build_scene(target=self.props.pick, props=self.props).compile()
+        return build_scene(target=self.props.pick, props=self.props, table_height=self.table_height).compile()
 
     def _initial_configuration(self) -> np.ndarray:
         return self._q_start
+
+    def _attitude_goal(self) -> np.ndarray:
+        # The attitude follows the gripper around the base (see gripper_rotation).
+        return gripper_rotation(self.data.site_xpos[self._ee_site], out=self._rot_goal)
 
     def _gripper_command(self, action: np.ndarray) -> float | None:
         return float(0.5 * FINGER_OPEN * (1.0 - action[-1]))

@@ -222,36 +222,71 @@ class PickPlaceProps:
 
 
 def _add_pedestal(spec: mujoco.MjSpec, name: str, centre: np.ndarray, cube_half: float) -> None:
+    # A post narrower than the cube, so the gripper's palm clears it in a side grasp.
     top = float(centre[2]) - cube_half
+    half = 0.8 * cube_half
     spec.worldbody.add_geom(
         name=name,
         type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.06, 0.06, 0.5 * top],
+        size=[half, half, 0.5 * top],
         pos=[float(centre[0]), float(centre[1]), 0.5 * top],
         rgba=[0.55, 0.55, 0.6, 1.0],
     )
+
+
+def _look_at(pos: Sequence[float], target: Sequence[float]) -> list[float]:
+    """MuJoCo camera ``xyaxes`` for a camera at ``pos`` looking at ``target`` with z up."""
+    forward = np.subtract(target, pos, dtype=float)
+    forward /= np.linalg.norm(forward)
+    x = np.cross(forward, (0.0, 0.0, 1.0))
+    x /= np.linalg.norm(x)
+    y = np.cross(x, forward)
+    return [*x.tolist(), *y.tolist()]
+
+
+#: Top of the robot's table (x range, y range), world frame: it carries the pick and place posts.
+TABLE_XY = ((-0.35, 0.75), (-0.75, 0.75))
 
 
 def build_scene(
     target: npt.ArrayLike | None = None,
     props: PickPlaceProps | None = None,
     timestep: float = 0.001,
+    table_height: float = 0.8,
 ) -> mujoco.MjSpec:
-    """The scene as an editable spec: the Panda from :data:`PANDA_XML`, floor, lights, cameras,
-    the human body, a target marker, and (when ``props`` is given) the cube and two pedestals."""
+    """The scene as an editable spec: the Panda from :data:`PANDA_XML` with its base at the
+    world origin on a table ``table_height`` m high (0: on the floor), the floor at
+    ``z = -table_height``, lights, cameras, the human body, a target marker, and (when
+    ``props`` is given) the cube and two posts."""
+    if not (np.isfinite(table_height) and table_height >= 0):
+        raise ValueError(f"table_height must be finite and >= 0 metres; got {table_height!r}")
     spec = mujoco.MjSpec.from_file(str(PANDA_XML))
     spec.option.timestep = timestep
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
     world = spec.worldbody
+    floor_z = -float(table_height)
     world.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[4.0, 4.0, 0.05], rgba=[0.82, 0.84, 0.86, 1]
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[4.0, 4.0, 0.05],
+        pos=[0.0, 0.0, floor_z], rgba=[0.55, 0.58, 0.62, 1],
     )
-    world.add_light(pos=[0.5, -1.0, 3.0], dir=[0.0, 0.3, -1.0], castshadow=False)
-    world.add_light(pos=[1.5, 1.5, 3.0], dir=[-0.3, -0.3, -1.0], castshadow=False)
-    world.add_camera(name="side", pos=[0.9, -3.2, 1.4], xyaxes=[1, 0, 0, 0, 0.25, 1])
-    world.add_camera(name="overview", pos=[2.9, -2.4, 2.0], xyaxes=[0.64, 0.77, 0, -0.33, 0.27, 0.9])
-    world.add_camera(name="top", pos=[0.9, 0.0, 4.0], xyaxes=[0, 1, 0, -1, 0, 0])
+    if table_height > 0:
+        (x0, x1), (y0, y1) = TABLE_XY
+        world.add_geom(
+            name="table", type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * table_height],
+            pos=[0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * floor_z], rgba=[0.45, 0.36, 0.28, 1],
+        )
+    # Shadows and reflections off: software rendering is several times faster without them.
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    world.add_light(pos=[0.8, -1.5, 3.0], dir=[0.0, 0.4, -1.0], castshadow=False, type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    for name, pos, look_at in (
+        ("overview", (2.7, -2.9, 1.4), (0.8, 0.0, 0.1)),
+        ("side", (0.9, -3.4, 0.6), (0.9, 0.0, 0.2)),
+        ("top", (0.9, -0.01, 3.6), (0.9, 0.0, 0.0)),
+    ):
+        world.add_camera(name=name, pos=list(pos), xyaxes=_look_at(pos, look_at))
     marker = world.add_body(name="target", mocap=True, pos=list(target) if target is not None else [0.5, 0, 0.5])
     marker.add_geom(
         name="target", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], rgba=TARGET_RGBA,

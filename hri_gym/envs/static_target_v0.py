@@ -73,7 +73,7 @@ class StaticTargetEnv(HRIEnv):
         self._q_start = self.ik(self.target)
 
     def _build_model(self) -> mujoco.MjModel:
-        return build_scene(target=self.target).compile()
+        return build_scene(target=self.target, table_height=self.table_height).compile()
 
     def _initial_configuration(self) -> np.ndarray:
         assert self._q_start is not None

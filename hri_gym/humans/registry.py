@@ -7,9 +7,10 @@ from hri_gym.humans.source import HumanSource
 RECORDED_PREFIXES = ("buetepage/", "thumm/")
 
 
-def make_human(human: str | HumanSource) -> HumanSource:
+def make_human(human: str | HumanSource, floor_z: float = 0.0) -> HumanSource:
     """Resolve ``human``: a :class:`HumanSource` as is, a recorded clip name
     (``"buetepage/<action>/<stream>"``, ``"thumm/<task>/<n>"``) or a scripted scenario name.
+    Named people stand on the floor at height ``floor_z`` (m, world frame).
 
     Raises:
         ValueError: for an unknown name (the message lists the scenarios) or another type.
@@ -23,12 +24,12 @@ def make_human(human: str | HumanSource) -> HumanSource:
     if human.startswith(RECORDED_PREFIXES):
         from hri_gym.humans.recorded import RecordedHuman
 
-        return RecordedHuman(human)
+        return RecordedHuman(human, floor_z=floor_z)
     from hri_gym.humans.scripted import ScriptedHuman
 
     # ScriptedHuman raises a ValueError listing the scenarios for an unknown name.
     try:
-        return ScriptedHuman(human)
+        return ScriptedHuman(human, floor_z=floor_z)
     except ValueError as err:
         raise ValueError(
             f"{err} (recorded clips are named 'buetepage/<action>/<stream>' or 'thumm/<task>/<n>'; "
