@@ -51,6 +51,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import hri_gym  # noqa: F401  (registers the environments)
+    from hri_gym.envs.base import HRIEnv
     from hri_gym.plots import plot_distances, write_video
     from hri_gym.policies import GoToTarget, PickPlaceSequencer
     from hri_gym.rollout import run_episode
@@ -63,6 +64,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         kwargs["d_safe"] = dict(zip(("arms", "torso", "head"), args.d_safe, strict=True))
     env = gym.make(env_id, **kwargs)
     base = env.unwrapped
+    assert isinstance(base, HRIEnv)
     policy = GoToTarget() if args.env == "static" else PickPlaceSequencer()
     steps = None if args.seconds is None else round(args.seconds / base.dt)
     every = 0 if args.no_video else max(1, round(1.0 / (base.dt * args.video_fps)))

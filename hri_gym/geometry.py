@@ -207,9 +207,21 @@ def _triangle_project(ap: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.nda
     return q, inside
 
 
+def _coords_last(x: np.ndarray) -> np.ndarray:
+    """View of a coordinate-first ``(3, ...)`` array as ``(..., 3)`` (cheaper than moveaxis)."""
+    return x.transpose((*range(1, x.ndim), 0))
+
+
+def _coords_first(x: np.ndarray) -> np.ndarray:
+    """View of a ``(..., 3)`` array as ``(3, ...)``."""
+    return x.transpose((x.ndim - 1, *range(x.ndim - 1)))
+
+
 def _bary(q: np.ndarray) -> np.ndarray:
     """``(..., 3)`` barycentric weights ``(w_a, w_b, w_c)`` from a :func:`_triangle_project` q."""
-    return np.stack((1.0 - q[1] - q[2], q[1], q[2]), axis=-1)
+    w = q.copy()
+    w[0] = 1.0 - q[1] - q[2]
+    return _coords_last(w)
 
 
 def _edge_weights(k: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -233,7 +245,7 @@ def _vec3(x: npt.ArrayLike, name: str) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # Primitive functions.
 # ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PointPointResult:
     """Distance from points ``p`` to points ``a``.
 
@@ -259,7 +271,7 @@ def point_point(p: npt.ArrayLike, a: npt.ArrayLike) -> PointPointResult:
     return PointPointResult(np.asarray(dist), aa.copy(), direction)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PointSegmentResult:
     """Distance from points ``p`` to the bounded segments ``[a, b]``.
 
@@ -286,22 +298,22 @@ class PointSegmentResult:
 def point_segment(p: npt.ArrayLike, a: npt.ArrayLike, b: npt.ArrayLike) -> PointSegmentResult:
     """Distance from ``p`` to the bounded segment ``[a, b]``; ``(..., 3)`` inputs (m), broadcast."""
     pp, aa, bb = np.broadcast_arrays(_vec3(p, "p"), _vec3(a, "a"), _vec3(b, "b"))
-    p0, a0, b0 = (np.moveaxis(x, -1, 0) for x in (pp, aa, bb))
+    p0, a0, b0 = (_coords_first(x) for x in (pp, aa, bb))
     ab = b0 - a0
     inv_ll = _inv_len2(ab)
     t, r = _segment_kernel(p0 - a0, ab, inv_ll)
     interior = (t > 0.0) & (t < 1.0)
     return PointSegmentResult(
         distance=np.asarray(np.sqrt(_dot0(r, r))),
-        closest=np.moveaxis(a0 + t * ab, 0, -1),
-        t=t,
+        closest=_coords_last(a0 + t * ab),
+        t=np.asarray(t),
         case=np.where(interior, SEGMENT, POINT),
         vertex=np.where(interior, -1, np.where(t >= 1.0, 1, 0)),
         degenerate=np.asarray(inv_ll == 0.0),
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PointTriangleResult:
     """Distance from points ``p`` to the bounded (filled) triangles ``(a, b, c)``.
 
@@ -346,7 +358,7 @@ def point_triangle(
     when that lies in the triangle, otherwise the closest point of the nearest edge.
     """
     arrs = np.broadcast_arrays(_vec3(p, "p"), _vec3(a, "a"), _vec3(b, "b"), _vec3(c, "c"))
-    p0, a0, b0, c0 = (np.moveaxis(x, -1, 0) for x in arrs)
+    p0, a0, b0, c0 = (_coords_first(x) for x in arrs)
     m, degenerate = _triangle_frame(a0, b0, c0)
     q, inside = _triangle_project(p0 - a0, m)
     starts = np.stack((a0, b0, c0), axis=-1)  # (3, ..., 3 edges)
@@ -366,13 +378,13 @@ def point_triangle(
     case = np.where(inside, PLANE, np.where(interior, SEGMENT, POINT))
     return PointTriangleResult(
         distance=np.asarray(distance),
-        closest=np.moveaxis(closest, 0, -1),
+        closest=_coords_last(closest),
         case=case,
         edge=np.where(case == SEGMENT, k, -1),
         vertex=np.where(case == POINT, np.where(t >= 1.0, (k + 1) % 3, k), -1),
         weights=np.where(inside[..., None], _bary(q), _edge_weights(k, t)),
         signed_distance=np.asarray(signed),
-        normal=np.moveaxis(m[0], 0, -1),
+        normal=_coords_last(m[0]),
         degenerate=np.asarray(degenerate),
     )
 
@@ -380,7 +392,7 @@ def point_triangle(
 # ---------------------------------------------------------------------------------------------
 # Skeleton level.
 # ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class HumanPrimitives:
     """The pose-only part of the geometry of ``P`` skeletons (see :func:`human_primitives`).
 
@@ -479,7 +491,7 @@ def human_primitives(poses: npt.ArrayLike, valid: npt.ArrayLike | None = None) -
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ClosestPrimitive:
     """The most critical primitive per robot point and group (a region, or the whole body).
 
@@ -530,7 +542,7 @@ class ClosestPrimitive:
     missing: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SkeletonDistances:
     """Exact distances from ``E`` robot points to the 17 primitives of ``P`` poses.
 
@@ -603,23 +615,19 @@ class SkeletonDistances:
         row = np.where(tri, _TRI_ROW0 + k_tri, prim)
         t = self._t[e, pose, row]
         closest = h._row_a[:, pose, row] + t * h._row_ab[:, pose, row]  # (3, S)
-        interior = (t > 0.0) & (t < 1.0)
-        case = np.where(interior, SEGMENT, POINT)
-        joint = np.where(interior, -1, np.where(t >= 1.0, _ROW_B[row], _ROW_A[row]))
-        edge = np.where(interior, row - N_JOINTS, -1)
         weights = _W_START[row] * (1.0 - t)[..., None] + _W_END[row] * t[..., None]
+        case = np.where((t > 0.0) & (t < 1.0), SEGMENT, POINT)
         inside = tri & self._tri_inside[e, pose]
         if inside.any():
             q = self._tri_q[:, e, pose]
-            plane = self.points.T[:, e] - q[0] * h._tri_m[0][:, pose]
-            closest = np.where(inside, plane, closest)
-            case = np.where(inside, PLANE, case)
-            joint = np.where(inside, -1, joint)
-            edge = np.where(inside, -1, edge)
+            closest = np.where(inside, self.points.T[:, e] - q[0] * h._tri_m[0][:, pose], closest)
+            case[inside] = PLANE
             weights = np.where(inside[..., None], _bary(q), weights)
+        joint = np.where(case == POINT, np.where(t >= 1.0, _ROW_B[row], _ROW_A[row]), -1)
+        edge = np.where(case == SEGMENT, row - N_JOINTS, -1)
         return {
             "case": case,
-            "closest": np.moveaxis(closest, 0, -1),
+            "closest": _coords_last(closest),
             "weights": weights,
             "joint": joint,
             "edge": edge,
@@ -705,7 +713,7 @@ def skeleton_distances(
         h = poses
     else:
         h = human_primitives(poses, valid)
-    pts = np.asarray(points, dtype=float)
+    pts = np.array(points, dtype=float)  # a copy: the lazy fields read it later
     if pts.ndim == 1:
         pts = pts[None]
     if pts.ndim != 2 or pts.shape[1] != 3:

@@ -21,12 +21,15 @@ def plot_distances(record: EpisodeRecord, path: str | Path, title: str = "") -> 
     import matplotlib.pyplot as plt
 
     t = record.column("time")
-    fig, ax = plt.subplots(figsize=(9, 4.2), dpi=110)
+    fig, ax = plt.subplots(figsize=(9, 4.8), dpi=110)
     shades = ("#f2f2f2", "#e4e4e4")
     for i, (name, start, end) in enumerate(record.phases):
+        start, end = max(start, t[0]), min(end, t[-1])
+        if end <= start:
+            continue
         ax.axvspan(start, end, color=shades[i % 2], zorder=0)
         ax.text(0.5 * (start + end), 0.99, name, transform=ax.get_xaxis_transform(), ha="center",
-                va="top", fontsize=7, color="0.35")
+                va="top", fontsize=7, color="0.35", clip_on=True)
     for r in REGIONS:
         colour = REGION_COLOURS[r]
         ax.plot(t, record.column(f"distance_{r}"), color=colour, lw=1.6, label=f"{r} distance")
@@ -41,10 +44,10 @@ def plot_distances(record: EpisodeRecord, path: str | Path, title: str = "") -> 
     ax.set_ylim(bottom=0.0)
     ax.set_xlim(t[0], t[-1])
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
     if title:
         ax.set_title(title, fontsize=10)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.92, bottom=0.24)
     path = Path(path)
     fig.savefig(path)
     plt.close(fig)
@@ -58,5 +61,5 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
     path = Path(path)
     with imageio.get_writer(path, fps=fps, codec="libx264", quality=6, macro_block_size=8) as writer:
         for frame in frames:
-            writer.append_data(frame)
+            writer.append_data(frame)  # type: ignore[attr-defined]
     return path

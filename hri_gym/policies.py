@@ -83,7 +83,7 @@ class PickPlaceSequencer:
             elif self._wait > 100:  # missed: open and try again from above
                 self.phase = "above"
         elif self.phase == "lift":
-            goal, grip = target + (0.0, 0.0, 0.03), 1.0
+            goal, grip = target + np.array((0.0, 0.0, 0.03)), 1.0
             if carrying:
                 self.phase = "above"
         elif self.phase == "release":

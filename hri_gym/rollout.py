@@ -92,15 +92,22 @@ def run_episode(
     source = getattr(human, "source", human)
     record.phases = list(getattr(source, "phases", []) or [])
     if render_every:
-        record.frames.append(env.render())
+        record.frames.append(_frame(env))
     steps = 0
     while max_steps is None or steps < max_steps:
         obs, _, terminated, truncated, info = env.step(policy(obs, info))
         steps += 1
         record.rows.append(step_row(info))
         if render_every and steps % render_every == 0:
-            record.frames.append(env.render())
+            record.frames.append(_frame(env))
         if terminated or truncated:
             break
-    record.summary = env.unwrapped.metrics.summary()
+    record.summary = env.unwrapped.metrics.summary()  # type: ignore[attr-defined]
     return record
+
+
+def _frame(env: gym.Env) -> np.ndarray:
+    frame = env.render()
+    if not isinstance(frame, np.ndarray):
+        raise ValueError("recording frames needs an env made with render_mode='rgb_array'")
+    return frame

@@ -6,7 +6,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco's re
 
 import numpy as np
 import pytest
-
 from people import STANDING
 
 

@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from people import walking_person
 
 import hri_gym  # noqa: F401
 from hri_gym.envs.pick_place_v0 import PickPlaceEnv
@@ -13,8 +14,6 @@ from hri_gym.humans import ArrayHuman
 from hri_gym.humans.perception import PerceptionModel
 from hri_gym.humans.skeleton import REGIONS
 from hri_gym.policies import GoToTarget, PickPlaceSequencer
-
-from people import walking_person
 
 ENV_IDS = ["hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"]
 
@@ -46,7 +45,7 @@ def rollout(env_id, seed, steps=40, **kwargs):
     traj = [obs]
     dists = [info["distance"]["head"]]
     for _ in range(steps):
-        obs, reward, term, trunc, info = env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        obs, _reward, _term, _trunc, info = env.step(rng.uniform(env.action_space.low, env.action_space.high))
         traj.append(obs)
         dists.append(info["distance"]["head"])
     env.close()
@@ -102,7 +101,7 @@ def test_joint_velocity_mode_respects_velocity_and_acceleration_limits():
     env.set_action_filter(lambda tick: commands.append(tick.qd_previous.copy()) or tick.qd_nominal * 10.0)
     env.step(lim.qd_max * np.array([1, -1, 1, 1, -1, 1, -1]))
     env.step(np.zeros(7))
-    cmd = np.array(commands + [env._qd_cmd])
+    cmd = np.array([*commands, env._qd_cmd])
     assert (np.abs(cmd) <= lim.qd_max + 1e-12).all()
     assert (np.abs(np.diff(cmd, axis=0)) <= lim.qdd_max * env.control_dt + 1e-12).all()
 
@@ -153,7 +152,7 @@ def test_person_walking_into_robot_is_reported_as_contact():
         collided.append(info["collision"])
         if info["collision"]:
             assert info["contacts"], "a collision must name the touching parts"
-            robot_geom, human_part, depth = info["contacts"][0]
+            robot_geom, human_part, _depth = info["contacts"][0]
             assert robot_geom.startswith("panda_") and human_part.startswith("human_")
             assert info["cost"] == 1.0
     assert any(collided)
@@ -256,7 +255,7 @@ def test_pick_and_place_sequencer_shuttles_the_cube():
     assert info["picks"] == 0 and not info["holding"]
     np.testing.assert_allclose(info["target"], env.props.pick, atol=1e-3)
     for _ in range(1500):
-        obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+        obs, _reward, terminated, _truncated, info = env.step(policy(obs, info))
         assert not terminated, "the cube fell"
         if info["places"] >= 2:
             break

@@ -62,7 +62,8 @@ def random_poses(rng, n):
 
 def dense_body(pose, n_seg=400, n_tri=80):
     """(M, 3) samples of every primitive of one pose and (M,) their region index."""
-    pts, reg = [], []
+    pts: list[np.ndarray] = []
+    reg: list[int] = []
     for r, name in enumerate(sk.REGIONS):
         for j in sk.REGION_POINTS[name]:
             pts.append(pose[j][None])
@@ -141,7 +142,9 @@ def test_point_segment_degenerate():
         assert r.degenerate.all()
         np.testing.assert_array_equal(r.case, geo.POINT)
         np.testing.assert_array_equal(r.t, 0.0)
-        np.testing.assert_allclose(r.distance, [np.linalg.norm([0.8, 1.1, 0.5]), 0.0], atol=1e-13)
+        np.testing.assert_allclose(
+            r.distance, [float(np.linalg.norm([0.8, 1.1, 0.5])), 0.0], atol=1e-13
+        )
         assert np.isfinite(r.closest).all()
 
 
@@ -329,9 +332,9 @@ def test_squared_distance_gradient_is_two_p_minus_closest():
         seen.add(int(r.case))
     assert seen == {geo.POINT, geo.SEGMENT, geo.PLANE}
     for p in (rng.normal(size=3), a - 0.3 * (b - a) + 0.1):  # interior and endpoint segment cases
-        r = geo.point_segment(p, a, b)
+        rs = geo.point_segment(p, a, b)
         grad = finite_diff_grad(lambda x: geo.point_segment(x, a, b).distance ** 2, p)
-        np.testing.assert_allclose(grad, 2 * (p - r.closest), atol=1e-7)
+        np.testing.assert_allclose(grad, 2 * (p - rs.closest), atol=1e-7)
     p = rng.normal(size=3)
     grad = finite_diff_grad(lambda x: geo.point_point(x, a).distance ** 2, p)
     np.testing.assert_allclose(grad, 2 * (p - a), atol=1e-7)
@@ -396,34 +399,36 @@ def test_skeleton_distances_equal_primitive_calls():
     for e, p in enumerate(pts):
         for q, pose in enumerate(poses):
             for j in range(sk.N_JOINTS):
-                r = geo.point_point(p, pose[j])
-                assert sd.distance[e, q, j] == pytest.approx(float(r.distance), abs=1e-14)
+                rp = geo.point_point(p, pose[j])
+                assert sd.distance[e, q, j] == pytest.approx(float(rp.distance), abs=1e-14)
                 assert sd.case[e, q, j] == geo.POINT and sd.joint[e, q, j] == j
                 np.testing.assert_allclose(sd.closest[e, q, j], pose[j])
             for s, (ja, jb) in enumerate(sk.SEGMENTS):
                 k = sk.N_JOINTS + s
-                r = geo.point_segment(p, pose[ja], pose[jb])
-                assert sd.distance[e, q, k] == pytest.approx(float(r.distance), abs=1e-14)
-                assert sd.case[e, q, k] == r.case
-                np.testing.assert_allclose(sd.closest[e, q, k], r.closest, atol=1e-14)
-                np.testing.assert_allclose(sd.weights[e, q, k], [1 - r.t, r.t, 0.0], atol=1e-14)
-                if r.case == geo.POINT:
-                    assert sd.joint[e, q, k] == (ja, jb)[int(r.vertex)]
+                rs = geo.point_segment(p, pose[ja], pose[jb])
+                assert sd.distance[e, q, k] == pytest.approx(float(rs.distance), abs=1e-14)
+                assert sd.case[e, q, k] == rs.case
+                np.testing.assert_allclose(sd.closest[e, q, k], rs.closest, atol=1e-14)
+                np.testing.assert_allclose(
+                    sd.weights[e, q, k], np.array([1 - rs.t, rs.t, 0.0]), atol=1e-14
+                )
+                if rs.case == geo.POINT:
+                    assert sd.joint[e, q, k] == (ja, jb)[int(rs.vertex)]
                 else:
                     assert sd.edge[e, q, k] == s
             ta, tb, tc = (pose[j] for j in sk.TORSO_TRIANGLE)
-            r = geo.point_triangle(p, ta, tb, tc)
+            rt = geo.point_triangle(p, ta, tb, tc)
             k = geo.TRIANGLE_INDEX
-            assert sd.distance[e, q, k] == pytest.approx(float(r.distance), abs=1e-14)
-            assert sd.case[e, q, k] == r.case
-            np.testing.assert_allclose(sd.closest[e, q, k], r.closest, atol=1e-14)
-            np.testing.assert_allclose(sd.weights[e, q, k], r.weights, atol=1e-12)
-            assert sd.triangle_signed_distance[e, q] == pytest.approx(float(r.signed_distance))
-            np.testing.assert_allclose(sd.triangle_normal[q], r.normal)
-            if r.case == geo.POINT:
-                assert sd.joint[e, q, k] == sk.TORSO_TRIANGLE[int(r.vertex)]
-            elif r.case == geo.SEGMENT:
-                assert geo.EDGES[sd.edge[e, q, k]] == geo.TRIANGLE_EDGES[int(r.edge)]
+            assert sd.distance[e, q, k] == pytest.approx(float(rt.distance), abs=1e-14)
+            assert sd.case[e, q, k] == rt.case
+            np.testing.assert_allclose(sd.closest[e, q, k], rt.closest, atol=1e-14)
+            np.testing.assert_allclose(sd.weights[e, q, k], rt.weights, atol=1e-12)
+            assert sd.triangle_signed_distance[e, q] == pytest.approx(float(rt.signed_distance))
+            np.testing.assert_allclose(sd.triangle_normal[q], rt.normal)
+            if rt.case == geo.POINT:
+                assert sd.joint[e, q, k] == sk.TORSO_TRIANGLE[int(rt.vertex)]
+            elif rt.case == geo.SEGMENT:
+                assert geo.EDGES[sd.edge[e, q, k]] == geo.TRIANGLE_EDGES[int(rt.edge)]
     assert sd.case[0, 0, geo.TRIANGLE_INDEX] == geo.PLANE
     seen = set(sd.case[:, :, sk.N_JOINTS :].ravel().tolist())
     assert seen == {geo.POINT, geo.SEGMENT, geo.PLANE}
@@ -549,6 +554,7 @@ def test_d_safe_changes_the_critical_pose_and_interpolates():
     ds = np.zeros(9)
     ds[sk.L_SHOULDER], ds[sk.L_ELBOW] = 0.1, 0.3
     full = geo._safe_distances(sd, ds, None)
+    assert full is not None
     assert 0.0 < t < 1.0
     assert full[0, 0, k] == pytest.approx((1 - t) * 0.1 + t * 0.3)
     # Inside the torso triangle it is the barycentric combination.
@@ -559,6 +565,7 @@ def test_d_safe_changes_the_critical_pose_and_interpolates():
     ds = np.zeros(9)
     ds[list(sk.TORSO_TRIANGLE)] = [0.1, 0.2, 0.4]
     full = geo._safe_distances(geo.skeleton_distances(front, seg_pose), ds, None)
+    assert full is not None
     assert full[0, 0, geo.TRIANGLE_INDEX] == pytest.approx(float(tri.weights @ [0.1, 0.2, 0.4]))
     np.testing.assert_allclose(tri.weights, [0.5, 0.3, 0.2], atol=1e-12)
 
@@ -636,3 +643,15 @@ def test_skeleton_input_errors():
         geo.skeleton_distances(np.zeros(3), UPRIGHT, np.ones(8, bool))
     with pytest.raises(ValueError, match="d_safe_region"):
         geo.skeleton_distances(np.zeros(3), UPRIGHT).region_min(d_safe_region=[0.1, 0.2])
+
+
+def test_single_queries_return_arrays():
+    results = (
+        geo.point_point([1.0, 2.0, 3.0], [0.0, 0.0, 0.0]),
+        geo.point_segment([1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        geo.point_triangle([1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+    )
+    for res in results:
+        for name, value in vars(res).items():
+            assert isinstance(value, np.ndarray), name
+        assert res.distance.shape == () and res.closest.shape == (3,)

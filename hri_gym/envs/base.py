@@ -88,7 +88,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
             the floor (then scripted people crouch to bring their heads near the targets).
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
 
     default_d_safe: Mapping[str, float] = {"arms": 0.4, "torso": 0.5, "head": 0.6}
     default_human = "approach_stay_leave"
@@ -184,8 +184,8 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
     def current_target(self) -> np.ndarray:
         raise NotImplementedError
 
-    def _gripper_command(self, action: np.ndarray) -> float | None:
-        return None
+    def _apply_gripper(self, action: np.ndarray) -> None:
+        """Tasks with a gripper read their part of the action here (once per policy step)."""
 
     def _attitude_goal(self) -> np.ndarray:
         """``(3, 3)`` world attitude the Cartesian controller holds the gripper at (the start's)."""
@@ -288,10 +288,10 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"action contains NaN or infinite values: {act!r}; the robot was not moved "
                 "(check the policy's output)"
             )
-        act = np.clip(act, self.action_space.low, self.action_space.high)
-        gripper = self._gripper_command(act)
-        if gripper is not None:
-            self.data.ctrl[self._gripper_act] = gripper
+        space = self.action_space
+        assert isinstance(space, gym.spaces.Box)
+        act = np.clip(act, space.low, space.high)
+        self._apply_gripper(act)
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision = False
         contacts: list[tuple[str, str, float]] = []
@@ -480,7 +480,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
             rot = d.site_xmat[self._ee_site].reshape(3, 3) @ rot_goal.T
             err_r = -0.5 * np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
             if np.trace(rot) < 1.0:  # far from the goal attitude: the small-angle error stalls
-                err_r = err_r / max(np.linalg.norm(err_r), 1e-9)
+                err_r = err_r / max(float(np.linalg.norm(err_r)), 1e-9)
             if np.linalg.norm(err_p) < 1e-5 and np.linalg.norm(err_r) < 1e-4:
                 break
             mujoco.mj_jacSite(m, d, jacp, jacr, self._ee_site)
@@ -507,7 +507,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # -- rendering ------------------------------------------------------------------------------
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:

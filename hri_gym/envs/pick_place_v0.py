@@ -27,7 +27,7 @@ def gripper_rotation(point: npt.ArrayLike, tilt: float = GRIPPER_TILT, out: np.n
     gripper pointing down, and a fixed horizontal attitude drives the wrist into its limits on
     the way to the place point; a radial, tilted grasp reaches the whole path.
     """
-    x, y = float(point[0]), float(point[1])  # type: ignore[index]
+    x, y = np.asarray(point, dtype=float)[:2].tolist()
     r = math.hypot(x, y)
     c, s = (x / r, y / r) if r > 1e-9 else (1.0, 0.0)
     ct, st = math.cos(tilt), math.sin(tilt)
@@ -144,8 +144,8 @@ class PickPlaceEnv(HRIEnv):
         # The attitude follows the gripper around the base (see gripper_rotation).
         return gripper_rotation(self.data.site_xpos[self._ee_site], out=self._rot_goal)
 
-    def _gripper_command(self, action: np.ndarray) -> float | None:
-        return float(0.5 * FINGER_OPEN * (1.0 - action[-1]))
+    def _apply_gripper(self, action: np.ndarray) -> None:
+        self.data.ctrl[self._gripper_act] = 0.5 * FINGER_OPEN * (1.0 - action[-1])
 
     # -- task state -----------------------------------------------------------------------------
 

@@ -10,7 +10,16 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from hri_gym.humans.skeleton import HEAD, L_HAND, L_SHOULDER, NECK, R_HAND, R_SHOULDER, SEGMENTS, TORSO
+from hri_gym.humans.skeleton import (
+    HEAD,
+    L_HAND,
+    L_SHOULDER,
+    NECK,
+    R_HAND,
+    R_SHOULDER,
+    SEGMENTS,
+    TORSO,
+)
 from hri_gym.robot.model import PANDA_XML
 
 HUMAN_PREFIX = "human_"
@@ -277,17 +286,23 @@ def build_scene(
             size=[0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * table_height],
             pos=[0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * floor_z], rgba=[0.45, 0.36, 0.28, 1],
         )
+    spec.add_texture(
+        name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.75, 0.82, 0.9], rgb2=[0.35, 0.4, 0.5], width=64, height=64,
+    )
     # Shadows and reflections off: software rendering is several times faster without them.
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
     world.add_light(pos=[0.8, -1.5, 3.0], dir=[0.0, 0.4, -1.0], castshadow=False, type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     for name, pos, look_at in (
-        ("overview", (2.7, -2.9, 1.4), (0.8, 0.0, 0.1)),
+        ("overview", (2.3, -2.3, 1.3), (0.75, 0.0, 0.25)),
         ("side", (0.9, -3.4, 0.6), (0.9, 0.0, 0.2)),
         ("top", (0.9, -0.01, 3.6), (0.9, 0.0, 0.0)),
     ):
         world.add_camera(name=name, pos=list(pos), xyaxes=_look_at(pos, look_at))
-    marker = world.add_body(name="target", mocap=True, pos=list(target) if target is not None else [0.5, 0, 0.5])
+    marker = world.add_body(
+        name="target", mocap=True, pos=[0.5, 0.0, 0.5] if target is None else np.asarray(target, dtype=float).tolist()
+    )
     marker.add_geom(
         name="target", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], rgba=TARGET_RGBA,
         contype=0, conaffinity=0, group=2,

@@ -50,6 +50,14 @@ class HumanSource(ABC):
         """
         return self.pose(t).positions
 
+    def keyframes(self, t: float) -> tuple[int, np.ndarray, np.ndarray, float] | None:
+        """``(k, frame_k, frame_k+1, w)`` when the true pose at ``t`` is the linear blend
+        ``frame_k + w (frame_k+1 - frame_k)`` of two stream frames ``(9, 3)``, else None.
+
+        Lets the simulation pose the body once per stream frame and blend in between.
+        """
+        return None
+
     def close(self) -> None:  # noqa: B027 - optional hook, most sources hold nothing
         """Release devices or files (live sources)."""
 
