@@ -122,12 +122,17 @@ def _cmd_data(args: argparse.Namespace) -> int:
     return 0
 
 
+COMMANDS = ("run", "scenarios", "data")
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # No command, or options only: the main job, `run`.
+    if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
+        argv = ["run", *argv]
     args = _parser().parse_args(argv)
     try:
-        if args.command in (None, "run"):
-            if args.command is None:
-                args = _parser().parse_args(["run", *(argv or [])])
+        if args.command == "run":
             return _cmd_run(args)
         if args.command == "scenarios":
             return _cmd_scenarios()

@@ -63,3 +63,8 @@ def test_data_list_and_a_recorded_episode(tmp_path, capsys):
     assert any(c.startswith("buetepage/") for c in clips) and any(c.startswith("thumm/") for c in clips)
     assert main(["run", "--human", "buetepage/waving/pair_1_rec_0_user_1", "--seconds", "0.5",
                  "--no-video", "--out", str(tmp_path)]) == 0
+
+
+def test_options_without_a_command_run_the_main_job(tmp_path, capsys):
+    assert main(["--seconds", "0.2", "--no-video", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "static_approach_stay_leave_seed0" / "distances.csv").is_file()
