@@ -262,3 +262,17 @@ def test_pick_and_place_sequencer_shuttles_the_cube():
     assert info["picks"] >= 2 and info["places"] >= 2
     # After the second place the cube is back at the pick point.
     np.testing.assert_allclose(info["cube_position"], env.props.pick, atol=0.03)
+
+
+@pytest.mark.skipif(not __import__("os").environ.get("HRI_GYM_DATA"), reason="HRI_GYM_DATA is not set")
+@pytest.mark.parametrize("clip", ["thumm/HumanRobotHandover/3", "buetepage/shaking/pair_0_rec_1_user_1"])
+def test_recorded_people_stand_on_the_floor_beside_the_table(clip):
+    env = gym.make("hri_gym/StaticTarget-v0", human=clip)
+    _, info = env.reset(seed=0)
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.zeros(3))
+    body = env.unwrapped.human.positions_at(info["time"])
+    floor = -env.unwrapped.table_height
+    assert 0.8 < body[0, 2] - floor < 1.5  # torso height above the floor
+    assert all(np.isfinite(v) for v in info["distance"].values())
+    env.close()

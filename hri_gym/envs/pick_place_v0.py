@@ -47,9 +47,13 @@ class PickPlaceEnv(HRIEnv):
 
     The cube starts on a pedestal at ``pick``; once it has been carried to ``place`` and
     released there, the two points swap roles, so the task shuttles the cube for the whole
-    episode. A person stands near the path (scenario ``beside_path`` by default).
+    episode. A person stands near the path (scenario ``beside_path`` by default). In Cartesian
+    mode the controller keeps the gripper pointing away from the base, 45 degrees below
+    horizontal (:func:`gripper_rotation`), the attitude from which the Panda reaches both of
+    the thesis's points; :func:`approach_direction` gives the direction to grasp along.
 
-    **Action** (``action_mode="ee_velocity"``, default): ``Box(-1, 1)`` bounds scaled below, ``(4,)``
+    **Action** (``action_mode="ee_velocity"``, default): ``Box((4,))``, indices 0-2 bounded by
+    ``max_ee_speed``, index 3 by 1
 
     ===== ========================================================= ======
     Index Meaning                                                   Unit

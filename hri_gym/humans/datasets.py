@@ -30,6 +30,7 @@ from hri_gym.humans.skeleton import (
     R_SHOULDER,
     TORSO,
     check_positions,
+    masked_readonly,
 )
 
 __all__ = [
@@ -149,11 +150,7 @@ class Recording:
             raise ValueError(f"Recording.rate_hz must be positive and finite; got {self.rate_hz!r}")
         if int(self.skipped_lines) < 0:
             raise ValueError(f"Recording.skipped_lines must be >= 0; got {self.skipped_lines}")
-        pos = pos.copy()
-        valid = valid & np.isfinite(pos).all(axis=-1)
-        pos[~valid] = np.nan
-        pos.setflags(write=False)
-        valid.setflags(write=False)
+        pos, valid = masked_readonly(pos, valid)
         object.__setattr__(self, "positions", pos)
         object.__setattr__(self, "valid", valid)
         object.__setattr__(self, "rate_hz", float(self.rate_hz))

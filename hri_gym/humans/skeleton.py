@@ -83,6 +83,17 @@ def check_mask(mask: npt.ArrayLike | None, shape: tuple[int, ...], name: str = "
     return arr.copy()
 
 
+def masked_readonly(positions: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of ``positions`` ``(..., 9, 3)`` and ``valid`` ``(..., 9)`` in which non-finite
+    joints are invalid, invalid joints are NaN, and both arrays are read-only."""
+    pos = positions.copy()
+    ok = valid & np.isfinite(pos).all(axis=-1)
+    pos[~ok] = np.nan
+    pos.setflags(write=False)
+    ok.setflags(write=False)
+    return pos, ok
+
+
 @dataclass(frozen=True)
 class HumanPose:
     """One skeleton sample.
@@ -104,13 +115,7 @@ class HumanPose:
         pos = check_positions(self.positions)
         if pos.shape != (N_JOINTS, 3):
             raise ValueError(f"HumanPose.positions must have shape (9, 3); got {pos.shape}")
-        valid = check_mask(self.valid, (N_JOINTS,), "HumanPose.valid")
-        pos = pos.copy()
-        bad = ~np.isfinite(pos).all(axis=1)
-        valid &= ~bad
-        pos[~valid] = np.nan
-        pos.setflags(write=False)
-        valid.setflags(write=False)
+        pos, valid = masked_readonly(pos, check_mask(self.valid, (N_JOINTS,), "HumanPose.valid"))
         object.__setattr__(self, "positions", pos)
         object.__setattr__(self, "valid", valid)
         object.__setattr__(self, "time", float(self.time))
