@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -887,3 +888,284 @@ def region_distances(
     d = np.where(sd.primitive_valid, sd.distance, 0.0)  # excluded entries: 0 + inf
     per_region = (d[:, None] + sd.human._region_excluded).min(axis=(2, 3))
     return np.where(np.isfinite(per_region), per_region, np.nan)
+
+
+# ---------------------------------------------------------------------------------------------
+# The person as an obstacle for the control loop: prepared once per camera frame, queried at
+# every control tick. The metrics use it too, so the env's distances and the filter's rows are
+# the same computation.
+# ---------------------------------------------------------------------------------------------
+
+
+def _obstacle_slots() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # Every region as bounded segments: its skeleton segments, the torso triangle's edges, and
+    # its points as zero-length segments (they still count when a segment through them is lost).
+    # Regions are padded to the same number of slots so one argmin serves all three.
+    per_region = []
+    for name in REGIONS:
+        pairs = [SEGMENTS[s] for s in REGION_SEGMENTS[name]]
+        if REGION_HAS_TRIANGLE[name]:
+            pairs += list(TRIANGLE_EDGES)
+        pairs += [(j, j) for j in REGION_POINTS[name]]
+        per_region.append(pairs)
+    width = max(len(p) for p in per_region)
+    slot_a = np.zeros((len(REGIONS), width), dtype=np.int64)
+    slot_b = np.zeros((len(REGIONS), width), dtype=np.int64)
+    used = np.zeros((len(REGIONS), width), dtype=bool)
+    for r, pairs in enumerate(per_region):
+        for k, (ja, jb) in enumerate(pairs):
+            slot_a[r, k], slot_b[r, k], used[r, k] = ja, jb, True
+    return slot_a, slot_b, used
+
+
+_SLOT_A, _SLOT_B, _SLOT_USED = _obstacle_slots()
+_TORSO_REGION = REGIONS.index("torso")
+_REGION_ROW = np.arange(len(REGIONS))[None, :]
+
+
+@dataclass(frozen=True, eq=False)
+class CriticalPoints:
+    """Per robot point and region, the most critical place of the person over all poses.
+
+    "Most critical" is the smallest margin ``distance - d_safe`` over the region's primitives.
+    Shapes ``(E, 3)`` (regions in ``REGIONS`` order) unless noted; a region with no valid
+    primitive has ``missing`` True, NaN floats and case :data:`MISSING`.
+
+    Attributes:
+        distance: exact distance (m) from the robot point to the closest place.
+        d_safe: safe distance there (m): the region's value plus the per-joint extra,
+            interpolated along a segment / over the triangle.
+        margin: ``distance - d_safe`` (m).
+        closest: ``(E, 3, 3)`` the closest place on the person (m).
+        direction: ``(E, 3, 3)`` unit vector from the closest place to the robot point: the
+            gradient of the distance w.r.t. the robot point (for :data:`PLANE`, the triangle's
+            normal on the robot's side).
+        velocity: ``(E, 3, 3)`` velocity of the closest place (m/s), 0 without velocities.
+        case: :data:`POINT`, :data:`SEGMENT`, :data:`PLANE` or :data:`MISSING`.
+        pose: index of the pose the closest place belongs to.
+        missing: ``(3,)`` regions with no valid primitive in any pose.
+    """
+
+    distance: np.ndarray
+    d_safe: np.ndarray
+    margin: np.ndarray
+    closest: np.ndarray
+    direction: np.ndarray
+    velocity: np.ndarray
+    case: np.ndarray
+    pose: np.ndarray
+    missing: np.ndarray
+
+
+@numba.njit(cache=True, nogil=True)
+def _critical_kernel(  # pragma: no cover - compiled; its results are tested through the class
+    p, a, u, inv_uu, zero_len, ds_a, ds_slope, slot_pose, tri_p0, tri_n, tri_m1, tri_m2, tri_ds,
+    tri_pose, tri_region, out_margin, out_d, out_ds, out_closest, out_dir, out_case, out_pose,
+    out_slot, out_t, out_tri, out_w,
+):
+    """For each robot point and region, the slot (segment) or triangle of smallest margin."""
+    n_e, n_r, n_k = p.shape[0], a.shape[0], a.shape[1]
+    for e in range(n_e):
+        px, py, pz = p[e, 0], p[e, 1], p[e, 2]
+        for r in range(n_r):
+            best = np.inf
+            bd = bds = bt = np.nan
+            bvx = bvy = bvz = np.nan
+            bslot = btri = -1
+            bw0 = bw1 = bw2 = 0.0
+            for k in range(n_k):
+                dsa = ds_a[r, k]
+                if dsa == -np.inf:
+                    continue  # unused slot, or one touching a lost joint
+                ax, ay, az = px - a[r, k, 0], py - a[r, k, 1], pz - a[r, k, 2]
+                ux, uy, uz = u[r, k, 0], u[r, k, 1], u[r, k, 2]
+                t = (ax * ux + ay * uy + az * uz) * inv_uu[r, k]
+                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                vx, vy, vz = ax - t * ux, ay - t * uy, az - t * uz
+                d = np.sqrt(vx * vx + vy * vy + vz * vz)
+                ds = dsa + t * ds_slope[r, k]
+                if d - ds < best:
+                    best, bd, bds, bt = d - ds, d, ds, t
+                    bvx, bvy, bvz = vx, vy, vz
+                    bslot = k
+            if r == tri_region:
+                for k in range(tri_p0.shape[0]):
+                    ax, ay, az = px - tri_p0[k, 0], py - tri_p0[k, 1], pz - tri_p0[k, 2]
+                    w1 = ax * tri_m1[k, 0] + ay * tri_m1[k, 1] + az * tri_m1[k, 2]
+                    w2 = ax * tri_m2[k, 0] + ay * tri_m2[k, 1] + az * tri_m2[k, 2]
+                    w0 = 1.0 - w1 - w2
+                    if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
+                        continue  # outside: the closest place is on an edge, a slot already
+                    sd = ax * tri_n[k, 0] + ay * tri_n[k, 1] + az * tri_n[k, 2]
+                    d = abs(sd)
+                    ds = w0 * tri_ds[k, 0] + w1 * tri_ds[k, 1] + w2 * tri_ds[k, 2]
+                    if d - ds < best:
+                        best, bd, bds = d - ds, d, ds
+                        bvx, bvy, bvz = sd * tri_n[k, 0], sd * tri_n[k, 1], sd * tri_n[k, 2]
+                        btri = k
+                        bw0, bw1, bw2 = w0, w1, w2
+            out_slot[e, r], out_tri[e, r], out_t[e, r] = bslot, btri, bt
+            out_w[e, r, 0], out_w[e, r, 1], out_w[e, r, 2] = bw0, bw1, bw2
+            out_d[e, r], out_ds[e, r] = bd, bds
+            out_closest[e, r, 0], out_closest[e, r, 1], out_closest[e, r, 2] = px - bvx, py - bvy, pz - bvz
+            if btri >= 0:
+                out_case[e, r] = 2  # PLANE
+                out_pose[e, r] = tri_pose[btri]
+                if bd > 0.0:
+                    out_dir[e, r, 0], out_dir[e, r, 1], out_dir[e, r, 2] = bvx / bd, bvy / bd, bvz / bd
+                else:  # on the plane: the side is undefined, take the normal
+                    out_dir[e, r, 0], out_dir[e, r, 1], out_dir[e, r, 2] = tri_n[btri, 0], tri_n[btri, 1], tri_n[btri, 2]
+                out_margin[e, r] = best
+            elif bslot >= 0:
+                interior = bt > 0.0 and bt < 1.0 and not zero_len[r, bslot]
+                out_case[e, r] = 1 if interior else 0  # SEGMENT or POINT
+                out_pose[e, r] = slot_pose[bslot]
+                inv = 1.0 / bd if bd > 0.0 else 0.0
+                out_dir[e, r, 0], out_dir[e, r, 1], out_dir[e, r, 2] = bvx * inv, bvy * inv, bvz * inv
+                out_margin[e, r] = best
+            else:
+                out_case[e, r] = -1  # MISSING
+                out_pose[e, r] = -1
+                out_dir[e, r, 0] = out_dir[e, r, 1] = out_dir[e, r, 2] = np.nan
+                out_margin[e, r] = np.nan
+
+
+class SkeletonObstacle:
+    """The person (``P`` poses: the current one and any predicted ones) as an obstacle.
+
+    The constructor does the pose-only work (once per camera frame); :meth:`query` answers for
+    robot points at every control tick. Each region is handled as its bounded segments (the
+    skeleton segments, the torso triangle's edges, its points as zero-length segments) plus,
+    for the torso, the triangle's interior: the exact distance to the region's primitives.
+
+    Args:
+        poses: ``(P, 9, 3)`` or ``(9, 3)`` joint positions (m, world frame).
+        valid: ``(P, 9)`` or ``(9,)`` joint mask; primitives touching an invalid (or
+            non-finite) joint are left out, and a region left with none is ``missing``.
+        d_safe_region: ``(3,)`` safe distance per region (m), default 0.
+        d_safe_joint: ``(P, 9)`` extra safe distance per pose and joint (m), e.g.
+            ``K_sigma * sigma`` of a prediction; interpolated at the closest place.
+        velocities: ``(P, 9, 3)`` joint velocities (m/s), to report the closest place's.
+    """
+
+    def __init__(
+        self,
+        poses: npt.ArrayLike,
+        valid: npt.ArrayLike | None = None,
+        d_safe_region: npt.ArrayLike | None = None,
+        d_safe_joint: npt.ArrayLike | None = None,
+        velocities: npt.ArrayLike | None = None,
+    ) -> None:
+        pos = np.asarray(poses, dtype=float)
+        if pos.ndim == 2:
+            pos = pos[None]
+        if pos.ndim != 3 or pos.shape[1:] != (N_JOINTS, 3):
+            raise ValueError(f"poses must have shape (P, 9, 3) or (9, 3); got {pos.shape}")
+        n = pos.shape[0]
+        ok = np.isfinite(pos).all(axis=-1)
+        if valid is not None:
+            ok &= np.broadcast_to(np.asarray(valid, dtype=bool), ok.shape)
+        region_ds = np.zeros(len(REGIONS)) if d_safe_region is None else np.asarray(d_safe_region, float)
+        joint_ds = (
+            np.zeros((n, N_JOINTS))
+            if d_safe_joint is None
+            else np.broadcast_to(np.asarray(d_safe_joint, dtype=float), (n, N_JOINTS))
+        )
+        if region_ds.shape != (len(REGIONS),) or not np.isfinite(region_ds).all():
+            raise ValueError(f"d_safe_region must be 3 finite distances (m); got {region_ds!r}")
+        if not np.isfinite(joint_ds[ok]).all():
+            raise ValueError("d_safe_joint must be finite where the joints are valid")
+        self.n_poses = n
+        all_ok = bool(ok.all())
+        clean = pos if all_ok else np.where(ok[..., None], pos, 0.0)  # keeps NaN out of the kernel
+        # Coordinate-first layout (3, R, P * W): slots of a region from all poses side by side.
+        a = clean[:, _SLOT_A]  # (P, R, W, 3)
+        b = clean[:, _SLOT_B]
+        n_r, width = _SLOT_A.shape
+        # Slots of a region from all poses side by side: (R, P * W).
+        self._a = np.ascontiguousarray(np.moveaxis(a, 1, 0).reshape(n_r, n * width, 3))
+        self._u = np.ascontiguousarray(np.moveaxis(b - a, 1, 0).reshape(n_r, n * width, 3))
+        uu = (self._u * self._u).sum(axis=2)
+        self._inv_uu = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 1e-24)
+        self._zero_len = uu <= 1e-24
+        slot_ok = _SLOT_USED[None] & ok[:, _SLOT_A] & ok[:, _SLOT_B]  # (P, R, W)
+        slot_ok = np.moveaxis(slot_ok, 1, 0).reshape(n_r, n * width)
+        ds_a = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_A], 1, 0).reshape(n_r, n * width)
+        ds_b = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_B], 1, 0).reshape(n_r, n * width)
+        # A slot that is unused or touches a lost joint is marked by a -inf safe distance.
+        self._ds_a = np.where(slot_ok, ds_a, -np.inf)
+        self._ds_slope = np.where(slot_ok, ds_b - ds_a, 0.0)
+        self._pose = np.repeat(np.arange(n), width)
+        self.missing = ~slot_ok.any(axis=1)
+        self.missing.setflags(write=False)
+        if velocities is None:
+            self._v_a = self._v_b = None
+        else:
+            vel = np.broadcast_to(np.asarray(velocities, dtype=float), pos.shape)
+            vel = vel if all_ok else np.where(ok[..., None], vel, 0.0)
+            self._v_a = np.moveaxis(vel[:, _SLOT_A], 1, 0).reshape(n_r, n * width, 3)
+            self._v_b = np.moveaxis(vel[:, _SLOT_B], 1, 0).reshape(n_r, n * width, 3)
+        self._prepare_triangle(clean, ok, region_ds[_TORSO_REGION], joint_ds, velocities)
+
+    def _prepare_triangle(
+        self, pos: np.ndarray, ok: np.ndarray, base_ds: float, joint_ds: np.ndarray, velocities: npt.ArrayLike | None
+    ) -> None:
+        ta, tb, tc = TORSO_TRIANGLE
+        p0, p1, p2 = pos[:, ta], pos[:, tb], pos[:, tc]
+        e1, e2 = p1 - p0, p2 - p0
+        normal = np.cross(e1, e2)
+        area2 = np.sqrt((normal * normal).sum(axis=1))
+        g11, g12, g22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+        tri_ok = ok[:, ta] & ok[:, tb] & ok[:, tc] & (area2 > _TRI_TOL * (g11 + g22))
+        idx = np.nonzero(tri_ok)[0]
+        self._tri_pose = idx
+        e1, e2, g11, g12, g22 = e1[idx], e2[idx], g11[idx], g12[idx], g22[idx]
+        det = g11 * g22 - g12 * g12
+        # Dual basis of the edges: (q - p0) . m1 and . m2 are the barycentric weights of p1 and
+        # p2 for any q (the normal component drops out).
+        self._tri_m1 = np.ascontiguousarray((g22[:, None] * e1 - g12[:, None] * e2) / det[:, None])
+        self._tri_m2 = np.ascontiguousarray((g11[:, None] * e2 - g12[:, None] * e1) / det[:, None])
+        self._tri_p0 = np.ascontiguousarray(p0[idx])
+        self._tri_n = np.ascontiguousarray(normal[idx] / area2[idx, None])
+        self._tri_ds = np.ascontiguousarray(base_ds + joint_ds[idx][:, [ta, tb, tc]])  # (T, 3)
+        self._tri_v = (
+            None
+            if velocities is None
+            else np.broadcast_to(np.asarray(velocities, float), pos.shape)[idx][:, [ta, tb, tc]]
+        )
+
+    def query(self, points: npt.ArrayLike) -> CriticalPoints:
+        """The most critical place per robot point ``(E, 3)`` (or ``(3,)``) and region."""
+        p = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
+        n_e, n_r = p.shape[0], len(REGIONS)
+        margin, d, ds, t = (np.empty((n_e, n_r)) for _ in range(4))
+        closest, direction, w = (np.empty((n_e, n_r, 3)) for _ in range(3))
+        case, pose, slot, tri = (np.empty((n_e, n_r), dtype=np.int64) for _ in range(4))
+        _critical_kernel(
+            p, self._a, self._u, self._inv_uu, self._zero_len, self._ds_a, self._ds_slope, self._pose,
+            self._tri_p0, self._tri_n, self._tri_m1, self._tri_m2, self._tri_ds, self._tri_pose,
+            _TORSO_REGION, margin, d, ds, closest, direction, case, pose, slot, t, tri, w,
+        )
+        if self._v_a is None or self._v_b is None:
+            velocity = np.zeros((n_e, n_r, 3))
+        else:
+            velocity = self._closest_velocity(slot, t, tri, w)
+        return CriticalPoints(
+            distance=d, d_safe=ds, margin=margin, closest=closest, direction=direction,
+            velocity=velocity, case=case, pose=pose, missing=self.missing,
+        )
+
+    def _closest_velocity(self, slot: np.ndarray, t: np.ndarray, tri: np.ndarray, w: np.ndarray) -> np.ndarray:
+        assert self._v_a is not None and self._v_b is not None
+        k = np.maximum(slot, 0)
+        va, vb = self._v_a[_REGION_ROW, k], self._v_b[_REGION_ROW, k]
+        velocity = va + np.nan_to_num(t)[..., None] * (vb - va)
+        for e, r in zip(*np.nonzero(tri >= 0), strict=True):
+            if self._tri_v is not None:
+                velocity[e, r] = w[e, r] @ self._tri_v[tri[e, r]]
+        velocity[(slot < 0) & (tri < 0)] = np.nan
+        return velocity
+
+    def region_distances(self, points: npt.ArrayLike) -> np.ndarray:
+        """``(E, 3)`` exact distance (m) per robot point and region; NaN for a missing region."""
+        return self.query(points).distance

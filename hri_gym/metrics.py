@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_gym.geometry import region_distances
+from hri_gym.geometry import SkeletonObstacle
 from hri_gym.humans.skeleton import REGIONS
 
 #: Robot points the metrics (and the safety filter) can measure; each is a site ``<name>_site``.
@@ -123,7 +123,7 @@ class SafetyMetrics:
             The step's ``info`` terms: ``distance``, ``distance_per_entity``, ``d_safe``,
             ``cost``, ``cost_<region>``, ``collision``.
         """
-        per_entity = region_distances(points, human)  # (E, 3)
+        per_entity = SkeletonObstacle(human).region_distances(points)  # (E, 3)
         dist = per_entity.min(axis=0)
         unsafe = (dist < self._d_safe_arr) & (self._d_safe_arr > 0)
         cost = float(unsafe.any() or collision)

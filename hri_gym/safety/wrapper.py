@@ -1,0 +1,120 @@
+"""`SafetyFilter`: a Gymnasium wrapper that runs the VFI filter at every control tick of an env."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hri_gym.humans.prediction import Predictor
+from hri_gym.humans.skeleton import REGIONS
+from hri_gym.safety.filter import FilterConfig, VFIFilter
+
+
+class SafetyFilter(gym.Wrapper):
+    """Wraps ``hri_gym/StaticTarget-v0`` or ``hri_gym/PickPlace-v0`` so that every control tick
+    (1 kHz by default, not once per policy step) sends the closest safe joint velocity to what
+    the policy asked for (thesis chapter 5). The policy proposes, the filter disposes.
+
+    Each step's ``info["safety_filter"]`` holds: ``status`` (``"ok"`` or ``"stopped"`` at the
+    step's last tick), ``reason`` (why it stopped), ``stopped_ticks`` and ``ticks``, ``reasons``
+    (every stop reason seen in the step), ``n_rows`` and ``active_rows`` (VFI rows in the QP
+    and those at their bound), ``margin`` (region -> smallest ``distance - d_safe`` in the step,
+    m, as the filter saw it: camera view and predictions), ``solve_time_mean`` and
+    ``solve_time_max`` (s).
+
+    Args:
+        env: the environment (any wrapper of an :class:`~hri_gym.envs.base.HRIEnv`).
+        predictor: forecasts the person (zero-velocity, constant-velocity, or the VAE); None
+            uses the current pose only.
+        d_safe: safe distance per region (m); default the env's own.
+        k_sigma, eta_d, jacobians, entities, zeta: see :class:`FilterConfig`
+            (``zeta`` is ``use_zeta``).
+        **options: any other :class:`FilterConfig` field.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        predictor: Predictor | None = None,
+        d_safe: Mapping[str, float] | None = None,
+        k_sigma: float = 0.0,
+        eta_d: float = 1.0,
+        jacobians: int = 3,
+        entities: tuple[str, ...] = ("ee",),
+        zeta: bool = False,
+        **options: Any,
+    ) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        if not hasattr(base, "set_action_filter"):
+            raise ValueError(
+                f"SafetyFilter wraps hri_gym environments; {type(base).__name__} has no control-tick hook"
+            )
+        config = FilterConfig(
+            d_safe={**base.d_safe, **(d_safe or {})},
+            k_sigma=k_sigma,
+            eta_d=eta_d,
+            jacobians=jacobians,
+            entities=tuple(entities),
+            use_zeta=zeta,
+            **options,
+        )
+        self.filter = VFIFilter(base.robot, config, predictor, dt=base.control_dt)
+        base.set_action_filter(self._tick)
+        self._clear()
+
+    @property
+    def config(self) -> FilterConfig:
+        return self.filter.config
+
+    def _clear(self) -> None:
+        self._ticks = 0
+        self._stopped = 0
+        self._reasons: set[str] = set()
+        self._margin = np.full(len(REGIONS), np.inf)
+        self._solve_total = 0.0
+        self._solve_max = 0.0
+
+    def _tick(self, tick: Any) -> np.ndarray:
+        qd = self.filter(tick)
+        report = self.filter.report
+        self._ticks += 1
+        if report.stopped:
+            self._stopped += 1
+            self._reasons.add(report.reason.split(":")[0])
+        self._margin = np.fmin(self._margin, report.margin)
+        self._solve_total += report.solve_time
+        self._solve_max = max(self._solve_max, report.solve_time)
+        return qd
+
+    def _info(self) -> dict[str, Any]:
+        last = self.filter.summary()
+        return {
+            **last,
+            "ticks": self._ticks,
+            "stopped_ticks": self._stopped,
+            "reasons": sorted(self._reasons),
+            "margin": {r: float(m) if np.isfinite(m) else float("nan") for r, m in zip(REGIONS, self._margin, strict=True)},
+            "solve_time_mean": self._solve_total / max(self._ticks, 1),
+            "solve_time_max": self._solve_max,
+        }
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self.filter.reset()
+        self._clear()
+        obs, info = self.env.reset(**kwargs)
+        info["safety_filter"] = self._info()
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        self._clear()
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["safety_filter"] = self._info()
+        return obs, float(reward), terminated, truncated, info
+
+    def close(self) -> None:
+        self.env.unwrapped.set_action_filter(None)
+        super().close()
