@@ -15,11 +15,17 @@ import time
 import gymnasium as gym
 
 import hri_gym  # noqa: F401
+from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.policies import GoToTarget
+from hri_gym.safety import SafetyFilter
 
 
-def measure(seconds: float, control_hz: float, human: str, seed: int) -> tuple[float, float]:
+def measure(
+    seconds: float, control_hz: float, human: str, seed: int, filtered: bool = False
+) -> tuple[float, float]:
     env = gym.make("hri_gym/StaticTarget-v0", human=human, control_hz=control_hz)
+    if filtered:
+        env = SafetyFilter(env, predictor=ConstantVelocityPredictor(sigma_rate=0.1), k_sigma=0.2)
     base = env.unwrapped
     policy = GoToTarget()
     obs, info = env.reset(seed=seed)
@@ -43,14 +49,15 @@ def main() -> None:
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"machine: {platform.processor() or platform.machine()}, {affinity} core(s) available to this process")
     print(f"human: {args.human}; policy 50 Hz; {args.seconds:.0f} simulated s per run; best of {args.repeats}")
-    print(f"{'control rate':>12}  {'sim s':>6}  {'wall s':>7}  {'real-time factor':>16}  {'us per tick':>11}")
-    for control_hz in (1000.0, 500.0):
-        results = [measure(args.seconds, control_hz, args.human, seed) for seed in range(args.repeats)]
+    print(f"{'safety filter':>28}  {'control rate':>12}  {'sim s':>6}  {'wall s':>7}  {'real-time factor':>16}  {'us per tick':>11}")
+    for filtered, control_hz in ((False, 1000.0), (False, 500.0), (True, 1000.0)):
+        results = [measure(args.seconds, control_hz, args.human, seed, filtered) for seed in range(args.repeats)]
         sim, wall = min(results, key=lambda r: r[1])
         factor = sim / wall
         per_tick = 1e6 * wall / (sim * control_hz)
-        print(f"{control_hz:>10.0f}Hz  {sim:6.1f}  {wall:7.3f}  {factor:15.1f}x  {per_tick:11.1f}")
-    print("target (issue 2): >= 20x real time at 1000 Hz on one core")
+        label = "VFI + constant velocity" if filtered else "none"
+        print(f"{label:>28}  {control_hz:>10.0f}Hz  {sim:6.1f}  {wall:7.3f}  {factor:15.1f}x  {per_tick:11.1f}")
+    print("target (issue 2): >= 20x real time at 1000 Hz on one core, without the filter")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,10 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import gymnasium as gym
 
 ENV_IDS = {"static": "hri_gym/StaticTarget-v0", "pick_place": "hri_gym/PickPlace-v0"}
 
@@ -30,7 +34,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--camera", default="overview", choices=["overview", "side", "top"])
     run.add_argument("--video-fps", type=float, default=25.0)
     run.add_argument("--d-safe", type=float, nargs=3, metavar=("ARMS", "TORSO", "HEAD"), default=None,
-                     help="safe distances in metres (default: 0.4 0.5 0.6)")
+                     help="safe distances in metres (default: 0.4 0.5 0.6; 0 turns a region off for the filter)")
+    run.add_argument("--filter", action="store_true", help="wrap the env in the VFI safety filter")
+    run.add_argument("--predictor", choices=["none", "zero", "constant"], default="none",
+                     help="with --filter: forecast the person (zero- or constant-velocity)")
+    run.add_argument("--k-sigma", type=float, default=0.0, help="with --filter: K_sigma of eq. 5.31")
+    run.add_argument("--eta-d", type=float, default=1.0, help="with --filter: VFI gain (1/s)")
+    run.add_argument("--jacobians", type=int, choices=[1, 3], default=3, help="with --filter: rows per entity")
+    run.add_argument("--entities", nargs="+", default=["ee"], help="with --filter: robot points kept away")
+    run.add_argument("--zeta", action="store_true", help="with --filter: use the person's velocity")
 
     sub.add_parser("scenarios", help="list the scripted human scenarios")
 
@@ -65,27 +77,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
     env = gym.make(env_id, **kwargs)
     base = env.unwrapped
     assert isinstance(base, HRIEnv)
+    if args.filter:
+        env = _wrap_filter(env, args)
     policy = GoToTarget() if args.env == "static" else PickPlaceSequencer()
     steps = None if args.seconds is None else round(args.seconds / base.dt)
     every = 0 if args.no_video else max(1, round(1.0 / (base.dt * args.video_fps)))
     human_name = args.human or base.default_human
-    label = f"{args.env}_{human_name.replace('/', '-')}_seed{args.seed}"
+    label = f"{args.env}_{human_name.replace('/', '-')}_seed{args.seed}" + ("_filter" if args.filter else "")
     out = args.out / label
     out.mkdir(parents=True, exist_ok=True)
-    print(f"running {env_id} with human {human_name!r}, seed {args.seed} (no safety filter)...")
+    mode = f"safety filter, predictor {args.predictor}" if args.filter else "no safety filter"
+    print(f"running {env_id} with human {human_name!r}, seed {args.seed} ({mode})...")
     start = time.perf_counter()
     record = run_episode(env, policy, seed=args.seed, max_steps=steps, render_every=every)
     wall = time.perf_counter() - start
     env.close()
     csv_path = record.write_csv(out / "distances.csv")
-    plot_path = plot_distances(record, out / "distances.png", title=f"{env_id}, human {human_name}, seed {args.seed}")
+    plot_path = plot_distances(record, out / "distances.png", title=f"{env_id}, human {human_name}, seed {args.seed}, {mode}")
     summary = record.summary
     assert summary is not None
     sim = record.rows[-1]["time"]
     print(f"simulated {sim:.1f} s in {wall:.1f} s wall time")
-    print("region  min distance [m]  safe distance [m]  time inside [s]")
+    print("region  min distance [m]  safe distance [m]  time inside [s]  time > 2 cm inside [s]")
     for r in ("arms", "torso", "head"):
-        print(f"{r:6s}  {summary.min_distance[r]:16.3f}  {base.d_safe[r]:17.2f}  {summary.time_unsafe[r]:15.2f}")
+        print(
+            f"{r:6s}  {summary.min_distance[r]:16.3f}  {base.d_safe[r]:17.2f}  {summary.time_unsafe[r]:15.2f}"
+            f"  {summary.time_unsafe_deep[r]:22.2f}"
+        )
     print(f"steps with robot-human contact: {summary.collision_steps}")
     if "places" in record.rows[-1]:
         print(f"picks {int(record.rows[-1]['picks'])}, places {int(record.rows[-1]['places'])}")
@@ -95,6 +113,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         video = write_video(record.frames, out / "episode.mp4", fps=1.0 / (base.dt * every))
         print(f"wrote {video}")
     return 0
+
+
+def _wrap_filter(env: gym.Env, args: argparse.Namespace) -> gym.Env:
+    from hri_gym.humans.prediction import ConstantVelocityPredictor, ZeroVelocityPredictor
+    from hri_gym.safety import SafetyFilter
+
+    predictors = {"none": None, "zero": ZeroVelocityPredictor, "constant": ConstantVelocityPredictor}
+    make = predictors[args.predictor]
+    return SafetyFilter(
+        env, predictor=None if make is None else make(), k_sigma=args.k_sigma, eta_d=args.eta_d,
+        jacobians=args.jacobians, entities=tuple(args.entities), zeta=args.zeta,
+    )
 
 
 def _cmd_scenarios() -> int:

@@ -12,6 +12,9 @@ import numpy as np
 from hri_gym.geometry import SkeletonObstacle
 from hri_gym.humans.skeleton import REGIONS
 
+#: Depth (m) inside a safe distance from which time counts as "deep" in the summary.
+DEEP = 0.02
+
 #: Robot points the metrics (and the safety filter) can measure; each is a site ``<name>_site``.
 ENTITY_NAMES: tuple[str, ...] = ("ee", "hand", "joint7", "joint6", "joint5")
 
@@ -61,6 +64,8 @@ class EpisodeSummary:
         duration: seconds.
         min_distance: region -> smallest distance (m) over the episode.
         time_unsafe: region -> seconds spent closer than the region's safe distance.
+        time_unsafe_deep: region -> seconds spent more than :data:`DEEP` inside it (a VFI
+            converges onto the boundary from inside, so strict time inside overstates it).
         max_violation: region -> largest ``d_safe - distance`` (m), 0 when never violated.
         cost_rate: fraction of steps with cost 1.
         collision_steps: policy steps with a robot-human contact.
@@ -70,6 +75,7 @@ class EpisodeSummary:
     duration: float
     min_distance: dict[str, float]
     time_unsafe: dict[str, float]
+    time_unsafe_deep: dict[str, float]
     max_violation: dict[str, float]
     cost_rate: float
     collision_steps: int
@@ -79,6 +85,7 @@ class EpisodeSummary:
         for r in REGIONS:
             row[f"min_distance_{r}"] = self.min_distance[r]
             row[f"time_unsafe_{r}"] = self.time_unsafe[r]
+            row[f"time_unsafe_deep_{r}"] = self.time_unsafe_deep[r]
             row[f"max_violation_{r}"] = self.max_violation[r]
         row["cost_rate"] = self.cost_rate
         row["collision_steps"] = self.collision_steps
@@ -101,6 +108,7 @@ class SafetyMetrics:
         self._steps = 0
         self._min = np.full(len(REGIONS), np.inf)
         self._unsafe_steps = np.zeros(len(REGIONS), dtype=int)
+        self._deep_steps = np.zeros(len(REGIONS), dtype=int)
         self._max_violation = np.zeros(len(REGIONS))
         self._cost_steps = 0
         self._collision_steps = 0
@@ -136,6 +144,7 @@ class SafetyMetrics:
         self._steps += 1
         self._min = np.minimum(self._min, dist)
         self._unsafe_steps += unsafe
+        self._deep_steps += (dist < self._d_safe_arr - DEEP) & (self._d_safe_arr > 0)
         self._max_violation = np.maximum(self._max_violation, np.where(self._d_safe_arr > 0, self._d_safe_arr - dist, 0.0))
         self._cost_steps += int(cost)
         self._collision_steps += int(collision)
@@ -160,6 +169,7 @@ class SafetyMetrics:
             duration=(self._t_last - self._t0) if self._t0 is not None else 0.0,
             min_distance={r: float(self._min[i]) for i, r in enumerate(REGIONS)},
             time_unsafe={r: float(self._unsafe_steps[i] * dt) for i, r in enumerate(REGIONS)},
+            time_unsafe_deep={r: float(self._deep_steps[i] * dt) for i, r in enumerate(REGIONS)},
             max_violation={r: float(max(self._max_violation[i], 0.0)) for i, r in enumerate(REGIONS)},
             cost_rate=self._cost_steps / max(self._steps, 1),
             collision_steps=self._collision_steps,
