@@ -103,8 +103,9 @@ class PickPlaceEnv(HRIEnv):
     default_human = "beside_path"
     default_pick = (0.6, 0.5, 0.4)
     default_place = (0.4, -0.5, 0.4)
-    #: Where the gripper starts: this far above the middle of the path.
-    start_height = 0.1
+    #: The gripper starts this far back from the cube along its approach direction, ready to
+    #: grasp (not over the middle of the path, where the scenarios put the person).
+    start_back = 0.1
 
     def __init__(
         self, pick: npt.ArrayLike | None = None, place: npt.ArrayLike | None = None, **kwargs: Any
@@ -130,8 +131,8 @@ class PickPlaceEnv(HRIEnv):
         self._finger_qpos = np.array(
             [m.jnt_qposadr[j] for j in range(m.njnt) if "finger" in (m.joint(j).name or "")]
         )
-        start = 0.5 * (self.props.pick + self.props.place) + (0.0, 0.0, self.start_height)
-        self._q_start = self.ik(start, rotation=gripper_rotation(start))
+        start = self.props.pick - self.start_back * approach_direction(self.props.pick)
+        self._q_start = self.ik(start, rotation=gripper_rotation(self.props.pick))
         self._rot_goal = np.empty((3, 3))
 
     @property

@@ -312,7 +312,7 @@ class BesidePath(ScenarioParams):
 
     The head is held ``head_offset`` (±0.02 m) from the middle of the pick-place segment, on the
     plane halfway between the points (so both points are equally far from it:
-    ``sqrt(head_offset**2 + (|place - pick| / 2)**2)``, 0.71 m by default) on the side away from
+    ``sqrt(head_offset**2 + (|place - pick| / 2)**2)``, 0.73 m by default) on the side away from
     the base, ``elevation_deg`` above the horizontal; the person faces the path and idles for
     ``duration`` s. Close enough to disturb a head safe distance of 0.6 m on the path, far
     enough to leave both endpoints reachable. With the base on the floor the person crouches and
@@ -322,7 +322,7 @@ class BesidePath(ScenarioParams):
 
     pick: Point3 = (0.6, 0.5, 0.4)
     place: Point3 = (0.4, -0.5, 0.4)
-    head_offset: float = 0.48
+    head_offset: float = 0.52
     elevation_deg: float = 50.0
     duration: float = 20.0
 
