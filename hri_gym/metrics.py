@@ -44,12 +44,16 @@ def check_d_safe(d_safe: Mapping[str, float] | None, defaults: Mapping[str, floa
 
 
 def check_entities(entities: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """Validated robot entity names: :data:`ENTITY_NAMES` or a body of the Panda MJCF
+    (``"panda_<...>"``, e.g. ``"panda_link4"``); at least one, no repeats."""
     ents = tuple(entities)
     if not ents:
         raise ValueError(f"entities must name at least one robot point of {ENTITY_NAMES}")
     for e in ents:
-        if e not in ENTITY_NAMES:
-            raise ValueError(f"unknown robot entity {e!r}; choose from {ENTITY_NAMES}")
+        if not isinstance(e, str) or not (e in ENTITY_NAMES or e.startswith("panda_")):
+            raise ValueError(
+                f"unknown robot entity {e!r}; choose from {ENTITY_NAMES} or a Panda body such as 'panda_link4'"
+            )
     if len(set(ents)) != len(ents):
         raise ValueError(f"entities must not repeat; got {ents}")
     return ents

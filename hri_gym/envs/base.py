@@ -16,7 +16,7 @@ from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.registry import make_human
 from hri_gym.humans.skeleton import N_JOINTS, HumanPose
 from hri_gym.humans.source import HumanSource
-from hri_gym.metrics import SafetyMetrics, check_d_safe
+from hri_gym.metrics import ENTITY_NAMES, SafetyMetrics, check_d_safe
 from hri_gym.robot.model import RobotLimits, RobotModel
 
 ACTION_MODES = ("ee_velocity", "joint_velocity")
@@ -204,7 +204,14 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
         self._qvel_idx = np.array([m.jnt_dofadr[j] for j in joint_ids])
         self._act_idx = np.array([m.actuator(f"act_joint{i}").id for i in range(1, N_ARM + 1)])
         self._ee_site = m.site("ee_site").id
-        self._entity_sites = np.array([m.site(f"{e}_site").id for e in self.entities])
+        # Entities are sites (ee, hand, joint5-7) or, for any other name, MJCF bodies.
+        try:
+            self._entity_sites = np.array([m.site(f"{e}_site").id for e in self.entities if e in ENTITY_NAMES], dtype=int)
+            self._entity_bodies = np.array([m.body(e).id for e in self.entities if e not in ENTITY_NAMES], dtype=int)
+        except KeyError as err:
+            raise ValueError(f"unknown robot entity: {err}; bodies are named like 'panda_link4'") from None
+        named = [e for e in self.entities if e in ENTITY_NAMES] + [e for e in self.entities if e not in ENTITY_NAMES]
+        self._entity_order = np.array([named.index(e) for e in self.entities])
         # The arm's joints, dofs and actuators come first and in order: index them by one slice.
         for idx in (self._qpos_idx, self._qvel_idx, self._act_idx):
             if not np.array_equal(idx, np.arange(N_ARM)):
@@ -428,7 +435,9 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _info(self, task_info: dict[str, Any], collision: bool) -> dict[str, Any]:
         self._human_positions = self.human.positions_at(self.data.time)
-        points = self.data.site_xpos[self._entity_sites]
+        points = np.concatenate(
+            (self.data.site_xpos[self._entity_sites], self.data.xpos[self._entity_bodies])
+        )[self._entity_order]
         step = self.metrics.update(points, self._human_positions, collision=collision, time=self.time)
         info: dict[str, Any] = {
             "time": self.time,

@@ -238,20 +238,31 @@ class RobotModel:
 
     def _unknown_frame(self, name: object) -> ValueError:
         return ValueError(
-            f"unknown robot frame {name!r}; valid names: {', '.join(self.frame_names)}"
+            f"unknown robot frame {name!r}; valid names: {', '.join(self.frame_names)}, or any "
+            "body or joint of the MJCF (e.g. 'panda_link4')"
         )
 
+    def _register(self, name: object) -> None:
+        # Any other frame Pinocchio parsed from the MJCF (bodies, joints) is accepted by name.
+        if not isinstance(name, str) or not self.pin_model.existFrame(name):
+            raise self._unknown_frame(name)
+        fid = self.pin_model.getFrameId(name)
+        self._frame_ids[name] = fid
+        self._placements[name] = self.pin_data.oMf[fid]
+
+    def has_frame(self, name: str) -> bool:
+        """True for the named frames and for any body or joint frame of the model."""
+        return name in self._frame_ids or (isinstance(name, str) and self.pin_model.existFrame(name))
+
     def _frame_id(self, name: str) -> int:
-        try:
-            return self._frame_ids[name]
-        except (KeyError, TypeError):
-            raise self._unknown_frame(name) from None
+        if name not in self._frame_ids:
+            self._register(name)
+        return self._frame_ids[name]
 
     def _placement(self, name: str) -> pin.SE3:
-        try:
-            return self._placements[name]
-        except (KeyError, TypeError):
-            raise self._unknown_frame(name) from None
+        if name not in self._placements:
+            self._register(name)
+        return self._placements[name]
 
     # ------------------------------------------------------------------ kinematics
 
