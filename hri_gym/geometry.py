@@ -897,28 +897,31 @@ def region_distances(
 # ---------------------------------------------------------------------------------------------
 
 
-def _obstacle_slots() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _obstacle_slots() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     # Every region as bounded segments: its skeleton segments, the torso triangle's edges, and
     # its points as zero-length segments (they still count when a segment through them is lost).
-    # Regions are padded to the same number of slots so one argmin serves all three.
+    # Regions are padded to the same number of slots so one argmin serves all three. A slot
+    # needs joints a, b and c valid: c is a triangle edge's third vertex (an edge belongs to the
+    # triangle, which is lost with any of its vertices), else a again.
     per_region = []
     for name in REGIONS:
-        pairs = [SEGMENTS[s] for s in REGION_SEGMENTS[name]]
+        triples = [(*SEGMENTS[s], SEGMENTS[s][0]) for s in REGION_SEGMENTS[name]]
         if REGION_HAS_TRIANGLE[name]:
-            pairs += list(TRIANGLE_EDGES)
-        pairs += [(j, j) for j in REGION_POINTS[name]]
-        per_region.append(pairs)
+            triples += [(ja, jb, TORSO_TRIANGLE[(k + 2) % 3]) for k, (ja, jb) in enumerate(TRIANGLE_EDGES)]
+        triples += [(j, j, j) for j in REGION_POINTS[name]]
+        per_region.append(triples)
     width = max(len(p) for p in per_region)
     slot_a = np.zeros((len(REGIONS), width), dtype=np.int64)
     slot_b = np.zeros((len(REGIONS), width), dtype=np.int64)
+    slot_c = np.zeros((len(REGIONS), width), dtype=np.int64)
     used = np.zeros((len(REGIONS), width), dtype=bool)
-    for r, pairs in enumerate(per_region):
-        for k, (ja, jb) in enumerate(pairs):
-            slot_a[r, k], slot_b[r, k], used[r, k] = ja, jb, True
-    return slot_a, slot_b, used
+    for r, triples in enumerate(per_region):
+        for k, (ja, jb, jc) in enumerate(triples):
+            slot_a[r, k], slot_b[r, k], slot_c[r, k], used[r, k] = ja, jb, jc, True
+    return slot_a, slot_b, slot_c, used
 
 
-_SLOT_A, _SLOT_B, _SLOT_USED = _obstacle_slots()
+_SLOT_A, _SLOT_B, _SLOT_C, _SLOT_USED = _obstacle_slots()
 _TORSO_REGION = REGIONS.index("torso")
 _REGION_ROW = np.arange(len(REGIONS))[None, :]
 
@@ -1088,7 +1091,7 @@ class SkeletonObstacle:
         uu = (self._u * self._u).sum(axis=2)
         self._inv_uu = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 1e-24)
         self._zero_len = uu <= 1e-24
-        slot_ok = _SLOT_USED[None] & ok[:, _SLOT_A] & ok[:, _SLOT_B]  # (P, R, W)
+        slot_ok = _SLOT_USED[None] & ok[:, _SLOT_A] & ok[:, _SLOT_B] & ok[:, _SLOT_C]  # (P, R, W)
         slot_ok = np.moveaxis(slot_ok, 1, 0).reshape(n_r, n * width)
         ds_a = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_A], 1, 0).reshape(n_r, n * width)
         ds_b = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_B], 1, 0).reshape(n_r, n * width)
