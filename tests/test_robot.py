@@ -247,7 +247,7 @@ def test_bad_input_errors(robot: RobotModel) -> None:
     ):
         robot.frame_position("elbow", q)
     with pytest.raises(ValueError, match="valid names"):
-        robot.frame_jacobian("ee_site")
+        robot.frame_jacobian("panda_link99")
     with pytest.raises(ValueError, match="valid names"):
         robot.frame_rotation("tcp")
     with pytest.raises(ValueError, match=r"shape \(7,\)"):
@@ -491,3 +491,19 @@ def test_attachable_and_collision_bits() -> None:
     assert frozenset(("probe_geom", "box_geom")) not in pairs
     # the box under the hand touches the fingers
     assert any("box_geom" in p and any(n.startswith("panda_") for n in p) for p in pairs)
+
+
+def test_any_body_of_the_mjcf_is_a_frame(robot: RobotModel) -> None:
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(PANDA_XML))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(4)
+    lim = robot.limits
+    for _ in range(5):
+        q = rng.uniform(lim.q_min, lim.q_max)
+        data.qpos[:7] = q
+        mujoco.mj_kinematics(model, data)
+        for body in ("panda_link4", "panda_link6", "panda_hand"):
+            assert robot.has_frame(body)
+            np.testing.assert_allclose(robot.frame_position(body, q), data.xpos[model.body(body).id], atol=1e-12)

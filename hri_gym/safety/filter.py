@@ -28,6 +28,8 @@ if TYPE_CHECKING:
     from hri_gym.envs.base import ControlTick
 
 N_ARM = 7
+#: How far past a range limit (rad) a joint may be before the filter stops the robot.
+RANGE_TOLERANCE = 1e-3
 
 # Why the filter stopped the robot (``TickReport.reason``).
 CAMERA_COVERED = "camera_covered"
@@ -173,7 +175,6 @@ class VFIFilter:
         )
         self.floor_constraint = FloorConstraint(cfg.floor_height, cfg.floor_gain)
         self.solver = QPSolver()
-        self.report = TickReport()
         self.history = PoseHistory(predictor.history_length) if predictor is not None else None
         self._eye = np.eye(N_ARM)
         n_e = len(cfg.entities)
@@ -186,6 +187,8 @@ class VFIFilter:
 
     def reset(self) -> None:
         """Forget the person (a new episode)."""
+        self.report = TickReport()
+        self._last_tick_time = -math.inf
         self.obstacle: SkeletonObstacle | None = None
         self._frame_time: float | None = None  # capture time of the last frame looked at
         self._accepted: HumanPose | None = None
@@ -222,8 +225,9 @@ class VFIFilter:
                         f"{HUMAN_IMPLAUSIBLE}: joints moved {jump:.2f} m on average in one frame"
                     )
                     return
-                # Too many in a row: a new track, not a glitch.
+                # Too many in a row: a new track, not a glitch (no velocity across the jump).
                 self._previous_positions = None
+                self._accepted = None
                 if self.history is not None:
                     self.history.reset()
         self._rejected = 0
@@ -275,17 +279,20 @@ class VFIFilter:
 
     def bounds(self, q: np.ndarray, qd_previous: np.ndarray) -> tuple[JointBounds, JointBounds]:
         """``(physical, full)`` joint bounds: velocity and acceleration limits, and those with
-        the range limits too. Where a range bound conflicts with the acceleration limit the
-        physical bounds are kept for that joint."""
+        the range limits too. Where a range bound cannot be reached within the acceleration
+        limit (a joint past its range, or moving too fast towards it), that joint's bounds
+        collapse onto the physical bound nearest to the range bound: it goes towards it as
+        fast as it may, never further away."""
         physical = self.velocity_limit.compute_bounds().intersect(
             self.acceleration_limit.compute_bounds(qd_previous)
         )
-        full = physical.intersect(self.range_limit.compute_bounds(q))
-        conflict = full.empty
-        if conflict.any():
-            full = JointBounds(
-                np.where(conflict, physical.lower, full.lower), np.where(conflict, physical.upper, full.upper)
-            )
+        rng = self.range_limit.compute_bounds(q)
+        # The range interval clipped into the physical box: their intersection where they
+        # overlap, else the physical bound on the range's side.
+        full = JointBounds(
+            np.minimum(np.maximum(rng.lower, physical.lower), physical.upper),
+            np.minimum(np.maximum(rng.upper, physical.lower), physical.upper),
+        )
         return physical, full
 
     def build_problem(
@@ -338,6 +345,9 @@ class VFIFilter:
     # -- the tick ---------------------------------------------------------------------------
 
     def __call__(self, tick: ControlTick) -> np.ndarray:
+        if tick.time < self._last_tick_time:  # the clock went back: a new episode
+            self.reset()
+        self._last_tick_time = tick.time
         report = self.report
         report.n_rows = report.active_rows = report.limited_rows = 0
         report.solve_time = 0.0
@@ -359,7 +369,9 @@ class VFIFilter:
             return self._stop(physical, ROBOT_STATE_NOT_FINITE)
         physical, full = self.bounds(q, prev)
         lim = self.robot.limits
-        if (q < lim.q_min).any() or (q > lim.q_max).any():
+        # A joint resting on its limit may sit a hair past it (the simulator's limits are soft):
+        # the range bounds pull it back; only a clear excursion stops the robot.
+        if (q < lim.q_min - RANGE_TOLERANCE).any() or (q > lim.q_max + RANGE_TOLERANCE).any():
             return self._stop(full, ROBOT_OUT_OF_LIMITS)
         self._see(tick.human)
         reason = self._human_reason(tick.time)
@@ -369,12 +381,21 @@ class VFIFilter:
         v_nominal = None if tick.v_nominal is None else np.asarray(tick.v_nominal, dtype=float)
         if not np.isfinite(nominal).all() or (v_nominal is not None and not np.isfinite(v_nominal).all()):
             return self._stop(full, NOMINAL_NOT_FINITE)
+        active = self.human_constraint.regions
+        if self.obstacle.missing[active].any():
+            return self._stop(full, HUMAN_JOINTS_MISSING)
         problem = self.build_problem(q, nominal, v_nominal, full, self.obstacle)
         critical = self._critical
-        active = self.human_constraint.regions
-        if critical.missing[active].any():
-            return self._stop(full, HUMAN_JOINTS_MISSING)
         self.report.margin[:] = np.where(active, critical.margin.min(axis=0), np.nan)
+        self.report.n_rows = problem.G.shape[0]
+        if (self.config.objective == "nominal" or v_nominal is None) and problem.violation(nominal) <= 1e-12:
+            # A safe nominal is the optimum itself: pass it unchanged (an interior-point solve
+            # would return it only to about the square root of its tolerance on a row that
+            # holds with equality, e.g. moving along a zone's boundary).
+            self.report.active_rows = int(problem.active(nominal).sum())
+            self.report.stopped = False
+            self.report.reason = ""
+            return np.minimum(np.maximum(nominal, full.lower), full.upper)
         solution = self.solver.solve(problem)
         self.report.solve_time = solution.solve_time
         self.report.status = solution.status

@@ -48,7 +48,7 @@ class SafetyFilter(gym.Wrapper):
         **options: Any,
     ) -> None:
         super().__init__(env)
-        base = env.unwrapped
+        base: Any = env.unwrapped  # an HRIEnv or a stand-in with its control-tick hook
         if not hasattr(base, "set_action_filter"):
             raise ValueError(
                 f"SafetyFilter wraps hri_gym environments; {type(base).__name__} has no control-tick hook"
@@ -116,5 +116,6 @@ class SafetyFilter(gym.Wrapper):
         return obs, float(reward), terminated, truncated, info
 
     def close(self) -> None:
-        self.env.unwrapped.set_action_filter(None)
+        base: Any = self.env.unwrapped
+        base.set_action_filter(None)
         super().close()
