@@ -3,7 +3,9 @@
 Run: ``python benchmarks/bench_filter.py [--ticks 3000]``. Issue 3's targets on this machine:
 median <= 150 us and p99 <= 1 ms with one robot entity, median <= 300 us with three. The person
 is a scripted approach; the prediction is refreshed every 33 ticks (30 Hz camera at 1 kHz), as
-in the environment, and the robot moves along a small circle so every tick's problem differs.
+in the environment. Closed loop: the filter's command is integrated into the joint positions,
+the nominal drives the arm along a slow joint-space oscillation, so every tick's problem differs;
+the share of ticks that ended in a stop (no solve) is printed beside the times.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from hri_gym.robot.model import RobotModel
 from hri_gym.safety import FilterConfig, VFIFilter
 
 
-def run(entities: tuple[str, ...], ticks: int, jacobians: int = 3) -> np.ndarray:
+def run(entities: tuple[str, ...], ticks: int, jacobians: int = 3) -> tuple[np.ndarray, float]:
     robot = RobotModel.panda()
     config = FilterConfig(
         d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2, entities=entities, jacobians=jacobians
@@ -28,35 +30,40 @@ def run(entities: tuple[str, ...], ticks: int, jacobians: int = 3) -> np.ndarray
     filt = VFIFilter(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=0.001)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
     tick = ControlTick(0.001)
-    q0 = np.array(robot.q_home)
+    q = np.array(robot.q_home)
+    qd = np.zeros(7)
     times = np.empty(ticks)
+    stopped = 0
     start_t = 4.0  # the person is close
     for k in range(ticks):
         t = start_t + k * 0.001
         tick.time = t
-        tick.q = q0 + 0.05 * np.sin(np.arange(7) + 2 * np.pi * 0.5 * t)
-        tick.qd = np.zeros(7)
-        tick.qd_nominal = 0.2 * np.cos(np.arange(7) + t)
+        tick.q = q
+        tick.qd = qd
+        tick.qd_nominal = 0.3 * np.cos(np.arange(7) + 2.0 * t)
         tick.v_nominal = None
-        tick.qd_previous = 0.9 * tick.qd_nominal
+        tick.qd_previous = qd
         if tick.human is None or int(t * 30 + 1e-9) != int(tick.human.time * 30 + 1e-9):
             tick.human = human.observe(t)  # a new camera frame, as the env delivers them
         t0 = time.perf_counter()
-        filt(tick)
+        qd = filt(tick)
         times[k] = time.perf_counter() - t0
-    return times * 1e6
+        stopped += filt.report.stopped
+        q = q + qd * 0.001
+    return times * 1e6, stopped / ticks
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=3000)
     args = parser.parse_args()
-    print(f"{'entities':>22} {'rows':>5} {'median us':>10} {'p99 us':>8} {'max us':>8}")
+    print(f"{'entities':>22} {'rows':>5} {'median us':>10} {'p99 us':>8} {'max us':>8} {'stopped':>8}")
     for entities, jac in ((("ee",), 3), (("ee",), 1), (("ee", "joint6", "joint5"), 3)):
-        times = run(entities, args.ticks, jac)[100:]  # after warm-up
+        times, stopped = run(entities, args.ticks, jac)
+        times = times[100:]  # after warm-up
         rows = len(entities) * (3 if jac == 3 else 1)
         print(f"{'+'.join(entities) + f' ({jac}J)':>22} {rows:>5} {np.median(times):10.1f} "
-              f"{np.percentile(times, 99):8.1f} {times.max():8.1f}")
+              f"{np.percentile(times, 99):8.1f} {times.max():8.1f} {stopped:8.1%}")
     print("targets: median <= 150 us, p99 <= 1000 us (1 entity); median <= 300 us (3 entities)")
 
 

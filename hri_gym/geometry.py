@@ -1116,7 +1116,8 @@ class SkeletonObstacle:
         ta, tb, tc = TORSO_TRIANGLE
         p0, p1, p2 = pos[:, ta], pos[:, tb], pos[:, tc]
         e1, e2 = p1 - p0, p2 - p0
-        normal = np.cross(e1, e2)
+        # np.cross costs more than the rest of this method on arrays this small.
+        normal = e1[:, [1, 2, 0]] * e2[:, [2, 0, 1]] - e1[:, [2, 0, 1]] * e2[:, [1, 2, 0]]
         area2 = np.sqrt((normal * normal).sum(axis=1))
         g11, g12, g22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
         tri_ok = ok[:, ta] & ok[:, tb] & ok[:, tc] & (area2 > _TRI_TOL * (g11 + g22))

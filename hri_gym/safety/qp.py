@@ -81,7 +81,7 @@ class QPSolver:
         max_iter: iteration limit; reaching it counts as a failed (timed-out) solve.
     """
 
-    def __init__(self, tolerance: float = 1e-6, max_iter: int = 100) -> None:
+    def __init__(self, tolerance: float = 1e-6, max_iter: int = 40) -> None:
         self.tolerance = float(tolerance)
         self.max_iter = int(max_iter)
         self._solver = None
