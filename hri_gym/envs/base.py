@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any, Protocol
 
@@ -20,6 +21,7 @@ from hri_gym.metrics import ENTITY_NAMES, SafetyMetrics, check_d_safe
 from hri_gym.robot.model import RobotLimits, RobotModel
 
 ACTION_MODES = ("ee_velocity", "joint_velocity")
+CAMERAS = ("overview", "side", "top")
 N_ARM = 7
 
 
@@ -65,7 +67,7 @@ def _finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> n
     return arr
 
 
-class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
+class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
     """Base class of the hri-gym environments (see the registered subclasses for the tables).
 
     Args:
@@ -117,6 +119,8 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"action_mode must be one of {ACTION_MODES}; got {action_mode!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
+        if camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {CAMERAS}; got {camera!r}")
         for name, rate in (("policy_hz", policy_hz), ("control_hz", control_hz)):
             if not (math.isfinite(rate) and rate > 0):
                 raise ValueError(f"{name} must be a positive frequency in Hz; got {rate!r}")
@@ -162,27 +166,27 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # -- subclass hooks -------------------------------------------------------------------------
 
-    def _build_model(self) -> mujoco.MjModel:
-        raise NotImplementedError
+    @abstractmethod
+    def _build_model(self) -> mujoco.MjModel: ...
 
-    def _task_observation(self) -> np.ndarray:
-        raise NotImplementedError
+    @abstractmethod
+    def _task_observation(self) -> np.ndarray: ...
 
-    def _task_observation_size(self) -> int:
-        raise NotImplementedError
+    @abstractmethod
+    def _task_observation_size(self) -> int: ...
 
-    def _task_reset(self) -> None:
-        raise NotImplementedError
+    @abstractmethod
+    def _task_reset(self) -> None: ...
 
+    @abstractmethod
     def _task_update(self) -> tuple[float, bool, dict[str, Any]]:
         """Advance the task after a policy step: (reward, terminated, task info)."""
-        raise NotImplementedError
 
-    def _initial_configuration(self) -> np.ndarray:
-        raise NotImplementedError
+    @abstractmethod
+    def _initial_configuration(self) -> np.ndarray: ...
 
-    def current_target(self) -> np.ndarray:
-        raise NotImplementedError
+    @abstractmethod
+    def current_target(self) -> np.ndarray: ...
 
     def _apply_gripper(self, action: np.ndarray) -> None:
         """Tasks with a gripper read their part of the action here (once per policy step)."""
