@@ -193,7 +193,6 @@ class VFIFilter:
         self._frame_time: float | None = None  # capture time of the last frame looked at
         self._accepted: HumanPose | None = None
         self._accepted_time = -math.inf
-        self._previous_positions: np.ndarray | None = None
         self._rejected = 0
         self._human_problem = NO_HUMAN_DATA
         self._prediction_made_at = -math.inf
@@ -226,7 +225,6 @@ class VFIFilter:
                     )
                     return
                 # Too many in a row: a new track, not a glitch (no velocity across the jump).
-                self._previous_positions = None
                 self._accepted = None
                 if self.history is not None:
                     self.history.reset()
