@@ -19,7 +19,10 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hri-gym",
         description="Human-aware collision avoidance for robot arms. With no command, runs the "
-        "demo episode (`run`): a Panda holds a target while a person walks up to it.",
+        "demo episode (`run`): a Panda holds a target while a person walks up to it. Also: "
+        "`hri-gym bench ...` (the benchmark suite), `hri-gym live ...` (camera input), "
+        "`hri-gym predictor-train ...` / `predictor-evaluate ...` (the VAE predictor); each "
+        "takes --help.",
     )
     sub = parser.add_subparsers(dest="command")
 
@@ -153,10 +156,33 @@ def _cmd_data(args: argparse.Namespace) -> int:
 
 
 COMMANDS = ("run", "scenarios", "data")
+#: Commands whose arguments belong to another module's own parser: name -> (module, function,
+#: what to install when the import fails).
+DELEGATED = {
+    "bench": ("benchmarks.suite", "main", 'pip install "hri-gym[bench]"'),
+    "live": ("hri_gym.humans.live.app", "main", 'pip install "hri-gym[live]"'),
+    "predictor-train": ("hri_gym.humans.prediction.train", "main", 'pip install "hri-gym[predict]"'),
+    "predictor-evaluate": ("hri_gym.humans.prediction.evaluate", "main", 'pip install "hri-gym[predict]"'),
+}
+
+
+def _delegate(command: str, argv: list[str]) -> int:
+    import importlib
+
+    module_name, function, install = DELEGATED[command]
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as err:
+        print(f"hri-gym {command}: {err}; it needs the optional dependencies: {install}", file=sys.stderr)
+        return 2
+    result = getattr(module, function)(argv)
+    return int(result or 0)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in DELEGATED:
+        return _delegate(argv[0], argv[1:])
     # No command, or options only: the main job, `run`.
     if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
         argv = ["run", *argv]
