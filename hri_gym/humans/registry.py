@@ -5,11 +5,14 @@ from __future__ import annotations
 from hri_gym.humans.source import HumanSource
 
 RECORDED_PREFIXES = ("buetepage/", "thumm/")
+LIVE_PREFIXES = ("live:", "zmq://", "tcp://")
 
 
 def make_human(human: str | HumanSource, floor_z: float = 0.0) -> HumanSource:
     """Resolve ``human``: a :class:`HumanSource` as is, a recorded clip name
-    (``"buetepage/<action>/<stream>"``, ``"thumm/<task>/<n>"``) or a scripted scenario name.
+    (``"buetepage/<action>/<stream>"``, ``"thumm/<task>/<n>"``), a live source (``"live"``,
+    ``"live:<session.db3|folder|realsense:SERIAL>[?calibration=...]"``, ``"zmq://host:port"``,
+    a recorded ``<file>.skeleton.csv``; needs the ``live`` extra) or a scripted scenario name.
     Named people stand on the floor at height ``floor_z`` (m, world frame).
 
     Raises:
@@ -21,6 +24,10 @@ def make_human(human: str | HumanSource, floor_z: float = 0.0) -> HumanSource:
         raise ValueError(
             f"human must be a scenario name, a recorded clip name or a HumanSource; got {type(human).__name__}"
         )
+    if human == "live" or human.startswith(LIVE_PREFIXES) or human.endswith(".skeleton.csv"):
+        from hri_gym.humans.live.source import make_live_human
+
+        return make_live_human(human, floor_z=floor_z)
     if human.startswith(RECORDED_PREFIXES):
         from hri_gym.humans.recorded import RecordedHuman
 
