@@ -1,8 +1,13 @@
-"""Human motion prediction: the predictor interface, the stream buffer and baseline predictors.
+"""Human motion prediction: the predictor interface, the stream buffer and the predictors.
 
 A predictor takes the last ``history_length`` (50) camera frames at 30 Hz and forecasts the next
 ``horizon`` (50) poses with a per-point sigma (:class:`Prediction`); see :class:`Predictor`.
+The baselines (:class:`ZeroVelocityPredictor`, :class:`ConstantVelocityPredictor`) need numpy
+only; the thesis's VAE pair (:class:`VAEPredictor`, ``VAEPredictor.pretrained()``) needs torch
+(the ``predict`` extra) and is imported on first use.
 """
+
+from typing import Any
 
 from hri_gym.humans.prediction.base import (
     DEFAULT_HISTORY_LENGTH,
@@ -28,3 +33,28 @@ __all__ = [
     "ZeroVelocityPredictor",
     "prepare_history",
 ]
+
+# Names whose modules import torch: loaded lazily on attribute access, so `import hri_gym` (and
+# `from hri_gym.humans.prediction import *`, which leaves them out) works without it.
+_LAZY = {
+    "VAEPredictor": "hri_gym.humans.prediction.vae_predictor",
+    "VAEPrediction": "hri_gym.humans.prediction.vae_predictor",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        try:
+            module = importlib.import_module(_LAZY[name])
+        except ModuleNotFoundError as exc:
+            if exc.name == "torch":
+                raise ImportError(
+                    f"{name} needs PyTorch: install the 'predict' extra (pip install 'hri-gym[predict]')"
+                ) from exc
+            raise
+        value = getattr(module, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
