@@ -39,8 +39,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--d-safe", type=float, nargs=3, metavar=("ARMS", "TORSO", "HEAD"), default=None,
                      help="safe distances in metres (default: 0.4 0.5 0.6; 0 turns a region off for the filter)")
     run.add_argument("--filter", action="store_true", help="wrap the env in the VFI safety filter")
-    run.add_argument("--predictor", choices=["none", "zero", "constant"], default="none",
-                     help="with --filter: forecast the person (zero- or constant-velocity)")
+    run.add_argument("--predictor", choices=["none", "zero", "constant", "vae"], default="none",
+                     help="with --filter: forecast the person (zero or constant velocity, or the shipped VAE: needs the predict extra)")
     run.add_argument("--k-sigma", type=float, default=0.0, help="with --filter: K_sigma of eq. 5.31")
     run.add_argument("--eta-d", type=float, default=1.0, help="with --filter: VFI gain (1/s)")
     run.add_argument("--jacobians", type=int, choices=[1, 3], default=3, help="with --filter: rows per entity")
@@ -122,10 +122,16 @@ def _wrap_filter(env: gym.Env, args: argparse.Namespace) -> gym.Env:
     from hri_gym.humans.prediction import ConstantVelocityPredictor, ZeroVelocityPredictor
     from hri_gym.safety import SafetyFilter
 
-    predictors = {"none": None, "zero": ZeroVelocityPredictor, "constant": ConstantVelocityPredictor}
-    make = predictors[args.predictor]
+    if args.predictor == "vae":
+        from hri_gym.humans.prediction import VAEPredictor
+
+        predictor = VAEPredictor.pretrained()
+    else:
+        predictors = {"none": None, "zero": ZeroVelocityPredictor, "constant": ConstantVelocityPredictor}
+        make = predictors[args.predictor]
+        predictor = None if make is None else make()
     return SafetyFilter(
-        env, predictor=None if make is None else make(), k_sigma=args.k_sigma, eta_d=args.eta_d,
+        env, predictor=predictor, k_sigma=args.k_sigma, eta_d=args.eta_d,
         jacobians=args.jacobians, entities=tuple(args.entities), zeta=args.zeta,
     )
 
