@@ -1,0 +1,394 @@
+"""Tables, CSV, Markdown and figures of a benchmark run (from the per-episode results)."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import platform
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.episode_metrics import COMPUTE_COLUMNS, REGIONS
+
+SPEC_COLUMNS = (
+    "experiment",
+    "condition",
+    "seed",
+    "scenario",
+    "predictor",
+    "k_sigma",
+    "eta_d",
+    "jacobians",
+    "entities",
+    "zeta",
+    "duration",
+)
+REGION_COLOURS = {"arms": "tab:blue", "torso": "tab:orange", "head": "tab:red"}
+
+
+def episode_rows(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One flat row per episode: its configuration, status, error and metrics."""
+    rows = []
+    for r in results:
+        s = r["spec"]
+        row: dict[str, Any] = {k: s.get(k) for k in SPEC_COLUMNS}
+        row["entities"] = "+".join(s["entities"])
+        d = r.get("d_safe") or s.get("d_safe") or {}
+        row["d_safe"] = "/".join(f"{d.get(k, 0):g}" for k in REGIONS)
+        row["status"] = r["status"]
+        row["error"] = r.get("error", "")
+        row["wall_s"] = round(float(r.get("wall_s", 0.0)), 3)
+        row.update(r.get("metrics", {}))
+        row["key"] = r["key"]
+        rows.append(row)
+    return rows
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    keys: list[str] = []
+    for row in rows:
+        keys += [k for k in row if k not in keys]
+    tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: _csv_value(row.get(k)) for k in keys})
+    os.replace(tmp, path)
+
+
+def _csv_value(v: Any) -> Any:
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(round(v, 9))
+    return "" if v is None else v
+
+
+def summarize(rows: list[dict[str, Any]], columns: Sequence[str]) -> list[dict[str, Any]]:
+    """Per (experiment, condition), in first-seen order: n ok / failed, mean and std of ``columns``."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row["experiment"], row["condition"]), []).append(row)
+    out = []
+    for (exp, cond), members in groups.items():
+        ok = [m for m in members if m["status"] == "ok"]
+        s: dict[str, Any] = {
+            "experiment": exp,
+            "condition": cond,
+            "n": len(ok),
+            "failed": len(members) - len(ok),
+        }
+        for c in columns:
+            vals = np.array(
+                [float(m[c]) for m in ok if isinstance(m.get(c), (int, float))], dtype=float
+            )
+            vals = vals[np.isfinite(vals)]
+            s[f"{c}_mean"] = float(vals.mean()) if len(vals) else float("nan")
+            s[f"{c}_std"] = (
+                float(vals.std(ddof=1)) if len(vals) > 1 else (0.0 if len(vals) else float("nan"))
+            )
+            s[f"{c}_n"] = len(vals)
+        out.append(s)
+    return out
+
+
+def _fmt(mean: float, std: float) -> str:
+    if not np.isfinite(mean):
+        return "-"
+    digits = 3 if abs(mean) < 10 else 1
+    return (
+        f"{mean:.{digits}f} ± {std:.{digits}f}"
+        if np.isfinite(std) and std > 0
+        else f"{mean:.{digits}f}"
+    )
+
+
+def table(summary: list[dict[str, Any]], columns: Sequence[str], markdown: bool) -> str:
+    """A text (terminal) or Markdown table of mean ± std per condition."""
+    header = ["condition", "n", *columns]
+    body = []
+    for s in summary:
+        n = f"{s['n']}" + (f" ({s['failed']} failed)" if s["failed"] else "")
+        body.append([s["condition"], n, *[_fmt(s[f"{c}_mean"], s[f"{c}_std"]) for c in columns]])
+    if markdown:
+        lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        return "\n".join(lines)
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *body, strict=False)]
+    lines = [
+        "  ".join(
+            str(h).rjust(w) if i else str(h).ljust(w)
+            for i, (h, w) in enumerate(zip(header, widths, strict=True))
+        )
+    ]
+    lines.append("  ".join("-" * w for w in widths))
+    for r in body:
+        lines.append(
+            "  ".join(
+                str(x).rjust(w) if i else str(x).ljust(w)
+                for i, (x, w) in enumerate(zip(r, widths, strict=True))
+            )
+        )
+    return "\n".join(lines)
+
+
+def machine() -> str:
+    return f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {platform.platform()}"
+
+
+def write_all(
+    out: Path,
+    experiments: Sequence[Any],
+    results: Sequence[dict[str, Any]],
+    plots: bool = True,
+    elapsed: float = 0.0,
+    quick: bool = False,
+    notes: Sequence[str] = (),
+) -> str:
+    """Write ``episodes.csv``, ``summary.csv``, ``summary.md`` and the figures; return the terminal text."""
+    rows = episode_rows(results)
+    write_csv(out / "episodes.csv", rows)
+    md = [
+        f"# hri-gym benchmark{' (quick)' if quick else ''}",
+        "",
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}; {len(rows)} episodes, "
+        f"{sum(r['status'] != 'ok' for r in rows)} failed; this invocation took {elapsed:.0f} s (stored episodes are loaded, not rerun).",
+        "",
+    ]
+    md += [f"- {n}" for n in notes]
+    md.append("")
+    text = []
+    all_summary: list[dict[str, Any]] = []
+    for exp in experiments:
+        erows = [r for r in rows if r["experiment"] == exp.name]
+        if not erows:
+            continue
+        metric_cols = [
+            k
+            for k in erows[0]
+            if k not in SPEC_COLUMNS
+            and k not in ("status", "error", "key", "d_safe", "stop_reasons")
+        ]
+        for r in erows[1:]:
+            metric_cols += [
+                k
+                for k in r
+                if k not in metric_cols
+                and k not in SPEC_COLUMNS
+                and k not in ("status", "error", "key", "d_safe", "stop_reasons")
+            ]
+        summary = summarize(erows, metric_cols)
+        all_summary.extend(summary)
+        head = [c for c in exp.headline if any(c in r for r in erows)] or metric_cols[:6]
+        seeds = sorted({r["seed"] for r in erows})
+        text += [
+            f"\n== {exp.name}: {exp.title} ({len(seeds)} seed(s)) ==",
+            table(summary, head, markdown=False),
+        ]
+        compute_cols = [
+            c
+            for c in ("solve_us_per_tick", "predictor_us_per_tick", "realtime_factor")
+            if c in metric_cols
+        ]
+        md += [
+            f"## {exp.name}: {exp.title}",
+            "",
+            f"Seeds: {seeds[0]}..{seeds[-1]} ({len(seeds)}); "
+            f"simulated {erows[0]['duration']} s per episode. {exp.note}",
+            "",
+            table(summary, head, markdown=True),
+            "",
+            "Compute (wall-clock, this machine):",
+            "",
+            table(summary, compute_cols, markdown=True),
+            "",
+        ]
+        reasons = sorted({r.get("stop_reasons", "") for r in erows if r.get("stop_reasons")})
+        if reasons:
+            md += ["Stop reasons seen (steps): " + "; ".join(reasons), ""]
+        failed = [r for r in erows if r["status"] != "ok"]
+        if failed:
+            md += (
+                ["Failed episodes:", ""]
+                + [f"- {r['condition']} seed {r['seed']}: {r['error']}" for r in failed]
+                + [""]
+            )
+        if plots:
+            try:
+                figs = make_plots(out / "plots", exp, results, summary, head)
+                md += [f"![{p.stem}](plots/{p.name})" for p in figs] + [""]
+            except Exception as err:  # a figure must not lose the tables
+                md += [f"(figures failed: {type(err).__name__}: {err})", ""]
+    scols: list[str] = []
+    for s in all_summary:
+        scols += [k for k in s if k not in scols]
+    write_csv(out / "summary.csv", [{k: s.get(k) for k in scols} for s in all_summary])
+    tmp = out / f"summary.md.tmp{os.getpid()}"
+    tmp.write_text("\n".join(md) + "\n")
+    os.replace(tmp, out / "summary.md")
+    return "\n".join(text)
+
+
+# -- figures ------------------------------------------------------------------------------------
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def make_plots(
+    folder: Path,
+    exp: Any,
+    results: Sequence[dict[str, Any]],
+    summary: list[dict[str, Any]],
+    headline: Sequence[str],
+) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    series = [
+        r
+        for r in results
+        if r["status"] == "ok" and r["spec"]["experiment"] == exp.name and "series" in r
+    ]
+    paths = []
+    if series:
+        paths.append(plot_distance_grid(folder / f"{exp.name}_distance.png", exp, series))
+        if exp.policy == "pick_place":
+            paths.append(plot_paths_3d(folder / f"{exp.name}_paths3d.png", exp, series))
+    paths.append(
+        plot_bars(
+            folder / f"{exp.name}_bars.png",
+            exp,
+            summary,
+            [h for h in headline if h not in COMPUTE_COLUMNS][:4],
+        )
+    )
+    return paths
+
+
+def plot_distance_grid(path: Path, exp: Any, series: list[dict[str, Any]]) -> Path:
+    """Thesis-style distance over time (one panel per condition, the representative seed)."""
+    plt = _plt()
+    n = len(series)
+    ncol = min(n, 5 if n > 8 else 3 if n > 4 else n)
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(
+        nrow, ncol, figsize=(3.6 * ncol, 2.6 * nrow), dpi=100, squeeze=False, sharey=True
+    )
+    per_entity = exp.name == "entities"
+    for ax, r in zip(axes.flat, series, strict=False):
+        s = r["series"]
+        t = np.array(s["time"])
+        dist = np.array(s["distance"])  # (T, E, 3)
+        d_safe = r["d_safe"]
+        for i, (_name, a, b) in enumerate(s.get("phases", [])):
+            ax.axvspan(max(a, t[0]), min(b, t[-1]), color=("#f2f2f2", "#e4e4e4")[i % 2], zorder=0)
+        stopped = np.array(s["stopped"]) > 0
+        if stopped.any():
+            ax.fill_between(
+                t,
+                0,
+                1,
+                where=stopped,
+                transform=ax.get_xaxis_transform(),
+                color="k",
+                alpha=0.12,
+                lw=0,
+                label="stopped",
+            )
+        for i, reg in enumerate(REGIONS):
+            if d_safe.get(reg, 0) <= 0:
+                continue
+            c = REGION_COLOURS[reg]
+            if per_entity:
+                for k, e in enumerate(s["entities"]):
+                    ax.plot(
+                        t, dist[:, k, i], lw=1.2, ls=("-", "-.", ":")[k % 3], label=f"{e}-{reg}"
+                    )
+            else:
+                ax.plot(t, dist[:, :, i].min(axis=1), color=c, lw=1.3, label=reg)
+            ax.axhline(d_safe[reg], color=c, lw=0.9, ls="--")
+        ax.set_xlim(t[0], t[-1])
+        ax.set_title(r["spec"]["condition"], fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.set_ylim(0, 2.0)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    seen: dict[str, Any] = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    fig.legend(
+        list(seen.values()), list(seen), loc="lower center", ncol=6, fontsize=7, frameon=False
+    )
+    fig.suptitle(
+        f"{exp.title}: distance to the robot [m] over time [s], seed {series[0]['spec']['seed']} "
+        "(dashed: safe distance)",
+        fontsize=9,
+    )
+    fig.tight_layout(rect=(0, 0.05, 1, 0.95))
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_paths_3d(path: Path, exp: Any, series: list[dict[str, Any]]) -> Path:
+    """Pick-and-place end-effector paths in 3D, one per condition (the representative seed)."""
+    plt = _plt()
+    fig = plt.figure(figsize=(7, 5.5), dpi=100)
+    ax = fig.add_subplot(projection="3d")
+    for r in series:
+        ee = np.array(r["series"]["ee"])
+        ax.plot(ee[:, 0], ee[:, 1], ee[:, 2], lw=1.2, label=r["spec"]["condition"])
+    for p, name in (((0.6, 0.5, 0.4), "p1"), ((0.4, -0.5, 0.4), "p2")):
+        ax.scatter(*p, color="k", s=20)
+        ax.text(*p, name, fontsize=8)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title(f"{exp.title}: end-effector paths, seed {series[0]['spec']['seed']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_bars(path: Path, exp: Any, summary: list[dict[str, Any]], columns: Sequence[str]) -> Path:
+    """Bar charts (mean ± std over seeds) of the headline metrics per condition."""
+    plt = _plt()
+    cols = list(columns) or ["time_inside_any"]
+    fig, axes = plt.subplots(
+        1,
+        len(cols),
+        figsize=(max(3.2 * len(cols), 6), 3.6 + 0.06 * len(summary)),
+        dpi=100,
+        squeeze=False,
+    )
+    labels = [s["condition"] for s in summary]
+    x = np.arange(len(labels))
+    for ax, c in zip(axes.flat, cols, strict=True):
+        mean = np.array([s.get(f"{c}_mean", np.nan) for s in summary], dtype=float)
+        std = np.array([s.get(f"{c}_std", np.nan) for s in summary], dtype=float)
+        ax.bar(
+            x, np.nan_to_num(mean), yerr=np.nan_to_num(std), color="tab:blue", alpha=0.8, capsize=2
+        )
+        ax.set_xticks(x)
+        ax.set_xticklabels(labels, rotation=70, ha="right", fontsize=6)
+        ax.set_title(c, fontsize=8)
+        ax.tick_params(axis="y", labelsize=7)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"{exp.name}: mean ± std over seeds", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,325 @@
+"""Experiment files (``benchmarks/experiments/*.toml``): loading, validation, expansion to episodes.
+
+An experiment file holds (every field checked; an unknown or mistyped one is a clear error):
+
+- ``title``, ``note`` (text), ``env`` (a registered id), ``policy`` (``"go_to_target"`` |
+  ``"pick_place"``), ``duration`` and ``quick_duration`` (simulated seconds), ``headline``
+  (metric columns the tables show), optionally ``seeds`` (default count) and ``env_options``
+  (keyword arguments of the env, e.g. ``target``);
+- ``[scenario]``: ``name`` (a scripted scenario), ``params`` / ``quick_params`` (overrides);
+- ``[filter]``: defaults of every condition (see :data:`CONDITION_KEYS`);
+- ``[[axis]]``: ``name`` and ``levels``; the conditions are the product of the axes' levels,
+  each level a ``label`` plus condition keys, merged in axis order.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
+#: Bump when a change of the runner or the metrics makes stored episodes stale.
+SUITE_VERSION = 1
+
+PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae")
+POLICIES = ("go_to_target", "pick_place")
+REGIONS = ("arms", "torso", "head")
+
+TOP_KEYS = {
+    "title": str,
+    "note": str,
+    "env": str,
+    "policy": str,
+    "duration": (int, float),
+    "quick_duration": (int, float),
+    "headline": list,
+    "seeds": int,
+    "quick_seeds": int,
+    "env_options": dict,
+    "scenario": dict,
+    "filter": dict,
+    "axis": list,
+}
+REQUIRED = ("title", "env", "policy", "duration", "scenario", "filter")
+SCENARIO_KEYS = {"name": str, "params": dict, "quick_params": dict}
+#: Keys a condition (``[filter]`` or an axis level) may set, with their types.
+CONDITION_KEYS: dict[str, Any] = {
+    "predictor": str,
+    "k_sigma": (int, float),
+    "eta_d": (int, float),
+    "jacobians": int,
+    "entities": list,
+    "zeta": bool,
+    "d_safe": dict,
+    "scenario": str,
+    "params": dict,
+    "quick_params": dict,
+}
+CONDITION_DEFAULTS: dict[str, Any] = {
+    "predictor": "none",
+    "k_sigma": 0.0,
+    "eta_d": 1.0,
+    "jacobians": 3,
+    "entities": ["ee"],
+    "zeta": False,
+}
+
+DEFAULT_SEEDS = 10
+DEFAULT_QUICK_SEEDS = 1
+
+
+class ExperimentError(ValueError):
+    """An experiment file or name that cannot be used."""
+
+
+def _load_toml(path: Path) -> dict[str, Any]:
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as err:
+        raise ExperimentError(f"{path}: not valid TOML: {err}") from None
+
+
+def _check_type(where: str, key: str, value: Any, kind: Any) -> None:
+    ok = isinstance(value, kind) and not (kind in (int, (int, float)) and isinstance(value, bool))
+    if not ok:
+        names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+        raise ExperimentError(f"{where}: field {key!r} must be {names}; got {value!r}")
+
+
+def _check_keys(where: str, data: dict[str, Any], allowed: dict[str, Any]) -> None:
+    for key, value in data.items():
+        if key not in allowed:
+            import difflib
+
+            close = difflib.get_close_matches(key, list(allowed), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ExperimentError(
+                f"{where}: unknown field {key!r}{hint}; allowed: {', '.join(allowed)}"
+            )
+        _check_type(where, key, value, allowed[key])
+
+
+def _check_condition(where: str, cond: dict[str, Any]) -> None:
+    _check_keys(where, cond, CONDITION_KEYS)
+    if "predictor" in cond and cond["predictor"] not in PREDICTORS:
+        raise ExperimentError(
+            f"{where}: predictor must be one of {PREDICTORS}; got {cond['predictor']!r}"
+        )
+    if "jacobians" in cond and cond["jacobians"] not in (1, 3):
+        raise ExperimentError(f"{where}: jacobians must be 1 or 3; got {cond['jacobians']!r}")
+    if "d_safe" in cond:
+        for r, v in cond["d_safe"].items():
+            if r not in REGIONS:
+                raise ExperimentError(
+                    f"{where}: d_safe has unknown region {r!r}; regions are {REGIONS}"
+                )
+            _check_type(where, f"d_safe.{r}", v, (int, float))
+            if v < 0:
+                raise ExperimentError(f"{where}: d_safe.{r} must be >= 0 m; got {v!r}")
+    if "entities" in cond and not all(isinstance(e, str) for e in cond["entities"]):
+        raise ExperimentError(
+            f"{where}: entities must be a list of names; got {cond['entities']!r}"
+        )
+    if "scenario" in cond:
+        from hri_gym.humans.scripted import SCENARIOS
+
+        if cond["scenario"] not in SCENARIOS:
+            raise ExperimentError(
+                f"{where}: unknown scenario {cond['scenario']!r}; scenarios: {', '.join(SCENARIOS)}"
+            )
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One combination of axis levels: ``label`` and the merged settings."""
+
+    label: str
+    settings: dict[str, Any]
+
+
+@dataclass
+class Experiment:
+    """A validated experiment file."""
+
+    name: str
+    path: Path
+    title: str
+    env: str
+    policy: str
+    duration: float
+    quick_duration: float
+    scenario: dict[str, Any]
+    conditions: list[Condition]
+    headline: list[str] = field(default_factory=list)
+    note: str = ""
+    seeds: int = DEFAULT_SEEDS
+    quick_seeds: int = DEFAULT_QUICK_SEEDS
+    env_options: dict[str, Any] = field(default_factory=dict)
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate one experiment file.
+
+    Raises:
+        ExperimentError: on a missing file, bad TOML, an unknown or mistyped field.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ExperimentError(f"no experiment file {path}")
+    data = _load_toml(path)
+    where = str(path)
+    _check_keys(where, data, TOP_KEYS)
+    for key in REQUIRED:
+        if key not in data:
+            raise ExperimentError(f"{where}: missing required field {key!r}")
+    if data["policy"] not in POLICIES:
+        raise ExperimentError(f"{where}: policy must be one of {POLICIES}; got {data['policy']!r}")
+    import gymnasium as gym
+
+    import hri_gym  # noqa: F401  (registers the envs)
+
+    if data["env"] not in gym.registry:
+        raise ExperimentError(f"{where}: unknown env {data['env']!r}")
+    for key in ("duration", "quick_duration"):
+        if key in data and not data[key] > 0:
+            raise ExperimentError(f"{where}: {key} must be > 0 s; got {data[key]!r}")
+    scen = data["scenario"]
+    _check_keys(f"{where} [scenario]", scen, SCENARIO_KEYS)
+    if "name" not in scen:
+        raise ExperimentError(f"{where} [scenario]: missing required field 'name'")
+    _check_condition(f"{where} [scenario]", {"scenario": scen["name"]})
+    _check_condition(f"{where} [filter]", data["filter"])
+    axes = data.get("axis", [])
+    level_lists: list[list[tuple[str, dict[str, Any]]]] = []
+    for i, axis in enumerate(axes):
+        aw = f"{where} [[axis]] #{i + 1}"
+        if not isinstance(axis, dict):
+            raise ExperimentError(f"{aw}: must be a table with 'name' and 'levels'")
+        _check_keys(aw, axis, {"name": str, "levels": list})
+        if not axis.get("levels"):
+            raise ExperimentError(f"{aw}: needs a non-empty 'levels' list")
+        levels = []
+        for j, level in enumerate(axis["levels"]):
+            lw = f"{aw} level #{j + 1}"
+            if not isinstance(level, dict) or not isinstance(level.get("label"), str):
+                raise ExperimentError(f"{lw}: each level is a table with a 'label' (text)")
+            body = {k: v for k, v in level.items() if k != "label"}
+            _check_condition(lw, body)
+            levels.append((level["label"], body))
+        level_lists.append(levels)
+    conditions = []
+    for combo in itertools.product(*level_lists) if level_lists else [()]:
+        settings = {**copy.deepcopy(CONDITION_DEFAULTS), **copy.deepcopy(data["filter"])}
+        for _, body in combo:
+            settings.update(copy.deepcopy(body))
+        label = "/".join(lab for lab, _ in combo) or "default"
+        conditions.append(Condition(label, settings))
+    labels = [c.label for c in conditions]
+    if len(set(labels)) != len(labels):
+        raise ExperimentError(f"{where}: condition labels repeat: {labels}")
+
+    exp = Experiment(
+        name=path.stem,
+        path=path,
+        title=data["title"],
+        env=data["env"],
+        policy=data["policy"],
+        duration=float(data["duration"]),
+        quick_duration=float(data.get("quick_duration", data["duration"])),
+        scenario=scen,
+        conditions=conditions,
+        headline=list(data.get("headline", [])),
+        note=data.get("note", ""),
+        seeds=int(data.get("seeds", DEFAULT_SEEDS)),
+        quick_seeds=int(data.get("quick_seeds", DEFAULT_QUICK_SEEDS)),
+        env_options=dict(data.get("env_options", {})),
+    )
+    for h in exp.headline:
+        if not isinstance(h, str):
+            raise ExperimentError(f"{where}: headline entries must be metric names; got {h!r}")
+    return exp
+
+
+def experiment_names(folder: Path = EXPERIMENTS_DIR) -> list[str]:
+    """Names of the experiments in ``folder``, in the suite's order."""
+    order = ["prediction", "jacobians", "entities", "pick-place"]
+    names = sorted(p.stem for p in folder.glob("*.toml"))
+    return [n for n in order if n in names] + [n for n in names if n not in order]
+
+
+def resolve(name: str, folder: Path = EXPERIMENTS_DIR) -> Experiment:
+    """An experiment by name (a file in ``folder``) or by path to a ``.toml`` file."""
+    p = Path(name)
+    if p.suffix == ".toml":
+        return load_experiment(p)
+    names = experiment_names(folder)
+    if name not in names:
+        import difflib
+
+        close = difflib.get_close_matches(name, names, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ExperimentError(
+            f"unknown experiment {name!r}{hint}; choose from: {', '.join(names)}, all, perf"
+        )
+    return load_experiment(folder / f"{name}.toml")
+
+
+def episode_specs(
+    exp: Experiment, seeds: list[int], quick: bool, series_seed: int | None
+) -> list[dict[str, Any]]:
+    """The episodes of ``exp``: one plain, JSON-able dict per (condition, seed), with its ``key``."""
+    specs = []
+    for cond in exp.conditions:
+        s = cond.settings
+        scenario = s.get("scenario", exp.scenario["name"])
+        params = dict(exp.scenario.get("params", {}))
+        params.update(s.get("params", {}))
+        if quick:
+            params.update(
+                exp.scenario.get("quick_params", {}) if scenario == exp.scenario["name"] else {}
+            )
+            params.update(s.get("quick_params", {}))
+        for seed in seeds:
+            spec = {
+                "experiment": exp.name,
+                "condition": cond.label,
+                "env": exp.env,
+                "env_options": exp.env_options,
+                "policy": exp.policy,
+                "scenario": scenario,
+                "scenario_params": params,
+                "duration": exp.quick_duration if quick else exp.duration,
+                "predictor": s["predictor"],
+                "k_sigma": float(s["k_sigma"]),
+                "eta_d": float(s["eta_d"]),
+                "jacobians": int(s["jacobians"]),
+                "entities": list(s["entities"]),
+                "zeta": bool(s["zeta"]),
+                "d_safe": {r: float(s.get("d_safe", {}).get(r, 0.0)) for r in REGIONS}
+                if "d_safe" in s
+                else None,
+                "seed": int(seed),
+                "series": seed == series_seed,
+                "version": SUITE_VERSION,
+            }
+            spec["key"] = spec_key(spec)
+            specs.append(spec)
+    return specs
+
+
+def spec_key(spec: dict[str, Any]) -> str:
+    """A stable hash of an episode's configuration and seed (its result file's name)."""
+    body = {k: v for k, v in spec.items() if k != "key"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"))
+    return f"{spec['experiment']}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
