@@ -22,12 +22,17 @@ from hri_gym.robot.model import RobotModel
 from hri_gym.safety import FilterConfig, VFIFilter
 
 
-def run(entities: tuple[str, ...], ticks: int, jacobians: int = 3) -> tuple[np.ndarray, float]:
+def run(
+    entities: tuple[str, ...], ticks: int, jacobians: int = 3, horizon: int = 50
+) -> tuple[np.ndarray, float]:
+    """Tick times (us) and the share of ticks that stopped; ``horizon`` predicted frames (0:
+    the current pose only)."""
     robot = RobotModel.panda()
     config = FilterConfig(
         d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2, entities=entities, jacobians=jacobians
     )
-    filt = VFIFilter(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=0.001)
+    predictor = ConstantVelocityPredictor(horizon=horizon, sigma_rate=0.1) if horizon else None
+    filt = VFIFilter(robot, config, predictor, dt=0.001)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
     tick = ControlTick(0.001)
     q = np.array(robot.q_home)

@@ -32,38 +32,11 @@ def filter_ticks(
     horizon: int, entities: tuple[str, ...], ticks: int = 1500
 ) -> tuple[float, float, float]:
     """Median and p99 tick time (us) and the stopped share, closed loop near a scripted person."""
-    from hri_gym.envs.base import ControlTick
-    from hri_gym.humans.prediction import ConstantVelocityPredictor
-    from hri_gym.humans.scripted import ScriptedHuman
-    from hri_gym.robot.model import RobotModel
-    from hri_gym.safety import FilterConfig, VFIFilter
+    from benchmarks.bench_filter import run
 
-    robot = RobotModel.panda()
-    config = FilterConfig(
-        d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2, entities=entities
-    )
-    pred = ConstantVelocityPredictor(horizon=horizon, sigma_rate=0.1) if horizon else None
-    filt = VFIFilter(robot, config, pred, dt=0.001)
-    human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
-    tick = ControlTick(0.001)
-    q = np.array(robot.q_home)
-    qd = np.zeros(7)
-    times = np.empty(ticks)
-    stopped = 0
-    for k in range(ticks):
-        t = 4.0 + k * 0.001
-        tick.time, tick.q, tick.qd, tick.qd_previous = t, q, qd, qd
-        tick.qd_nominal = 0.3 * np.cos(np.arange(7) + 2.0 * t)
-        tick.v_nominal = None
-        if tick.human is None or int(t * 30 + 1e-9) != int(tick.human.time * 30 + 1e-9):
-            tick.human = human.observe(t)
-        t0 = time.perf_counter()
-        qd = filt(tick)
-        times[k] = time.perf_counter() - t0
-        stopped += filt.report.stopped
-        q = q + qd * 0.001
-    times = times[100:] * 1e6
-    return float(np.median(times)), float(np.percentile(times, 99)), stopped / ticks
+    times, stopped = run(entities, ticks, horizon=horizon)
+    times = times[100:]
+    return float(np.median(times)), float(np.percentile(times, 99)), stopped
 
 
 def run_perf(out: Path) -> int:
