@@ -881,6 +881,9 @@ def region_distances(
 ) -> np.ndarray:
     """``(E, 3)`` minimum distance (m) from each robot point to each region (``REGIONS`` order).
 
+    The exhaustive reference over all 17 primitives; the environments' metrics and the safety
+    filter use :class:`SkeletonObstacle`, which the tests hold to it.
+
     ``pose`` is ``(9, 3)`` (or ``(P, 9, 3)``: the minimum over the poses); ``valid`` as in
     :func:`human_primitives`. A region with no valid primitive gives NaN.
     """

@@ -182,6 +182,7 @@ class VFIFilter:
         self._jacobians = np.zeros((n_e, 3, N_ARM))
         active = [REGIONS[r] for r in np.flatnonzero(self._region_ds > 0)]
         self._floor_names = tuple(f"floor:{e}" for e in cfg.entities)
+        self._region_names = [[f"human:{e}:{r}" for r in REGIONS] for e in cfg.entities]
         self._fixed_names = tuple(f"human:{e}:{r}" for e in cfg.entities for r in active) + self._floor_names
         self.reset()
 
@@ -307,7 +308,7 @@ class VFIFilter:
             jacobians[i] = robot.frame_jacobian(name)
         critical = obstacle.query(positions)
         self._critical = critical
-        g_h, h_h, _ = self.human_constraint.compute_rows(critical, jacobians)
+        g_h, h_h, region = self.human_constraint.compute_rows(critical, jacobians)
         g_f, h_f = self.floor_constraint.compute_rows(positions, jacobians)
         j_t = jacobians[0] if entities[0] == "ee" else robot.frame_jacobian("ee")
         lam = self.config.damping
@@ -327,16 +328,14 @@ class VFIFilter:
         if limited.any():
             h = np.where(limited, reachable + 1e-9, h)
         self.report.limited_rows = int(limited.sum())
-        names = self._row_names(critical)
+        names = self._row_names(region)
         return FilterProblem(P=2.0 * w, c=c, G=g, h=h, lower=full.lower, upper=full.upper, row_names=names)
 
-    def _row_names(self, critical: Any) -> tuple[str, ...]:
-        entities = self.config.entities
+    def _row_names(self, region: np.ndarray) -> tuple[str, ...]:
         if self.human_constraint.one_jacobian:
-            # The region of each entity's row changes with the person: name it per tick.
-            margins = critical.margin[:, self.human_constraint.regions]
-            picked = np.flatnonzero(self.human_constraint.regions)[np.nanargmin(margins, axis=1)]
-            human = tuple(f"human:{e}:{REGIONS[r]}" for e, r in zip(entities, picked, strict=True))
+            # Each entity's single row follows its most critical region, which compute_rows
+            # picked: name it from that choice.
+            human = tuple(self._region_names[e][r] for e, r in enumerate(region.tolist()))
             return human + self._floor_names
         return self._fixed_names
 

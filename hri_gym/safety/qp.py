@@ -139,7 +139,7 @@ def stop_command(bounds_lower: np.ndarray, bounds_upper: np.ndarray) -> np.ndarr
 
     The bounds are separable, so its solution is the projection of zero onto the box: each
     joint decelerates as fast as its acceleration limit allows, and a joint past a range limit
-    moves back. Where a joint's bounds conflict (a range bound the acceleration limit cannot
-    follow), the upper bound wins, as the robot's own limits must.
+    moves back. The caller passes consistent bounds (``VFIFilter.bounds`` clips the range
+    interval into the velocity and acceleration box).
     """
     return np.minimum(np.maximum(0.0, bounds_lower), bounds_upper)
