@@ -1,0 +1,30 @@
+"""Baselines the VFI filter is compared with: classic reactive methods and RL agents."""
+
+from baselines.methods import METHODS, check_method, wrap
+from baselines.no_filter import NoFilter, PassThrough
+from baselines.potential_field import PotentialField, PotentialFieldConfig, PotentialFieldController, repulsion
+from baselines.reactive import HumanGate, ReactiveController
+from baselines.separation_monitoring import (
+    PROTECTIVE_STOP,
+    SeparationConfig,
+    SeparationMonitor,
+    SpeedSeparationMonitoring,
+)
+
+__all__ = [
+    "METHODS",
+    "PROTECTIVE_STOP",
+    "HumanGate",
+    "NoFilter",
+    "PassThrough",
+    "PotentialField",
+    "PotentialFieldConfig",
+    "PotentialFieldController",
+    "ReactiveController",
+    "SeparationConfig",
+    "SeparationMonitor",
+    "SpeedSeparationMonitoring",
+    "check_method",
+    "repulsion",
+    "wrap",
+]

@@ -27,6 +27,9 @@ entities unless the name says ``<entity>``):
   ``cycle_time`` (s, mean time between places, the first from the start; NaN without places),
   ``path_length`` (m, end-effector), ``waiting_time`` (s: slower than :data:`WAIT_SPEED` while
   farther than :data:`WAIT_DISTANCE` from the task's target).
+- ``mean_speed`` (m/s): ``path_length`` / duration; ``success`` (0 or 1): pick-and-place: at
+  least one cube placed; otherwise: the end-effector ends within :data:`SUCCESS_DISTANCE` of
+  its target.
 - compute (:data:`COMPUTE_COLUMNS`, wall-clock, not deterministic): ``solve_us_per_tick``,
   ``step_us_per_tick``, ``predictor_ms_per_call``, ``predictor_us_per_tick``, ``realtime_factor``.
 """
@@ -49,6 +52,9 @@ ENGAGED = 0.1
 WAIT_SPEED = 0.02
 #: ... while farther than this from its target (m).
 WAIT_DISTANCE = 0.05
+
+#: A static-target episode succeeds when it ends this close to the target (m).
+SUCCESS_DISTANCE = 0.05
 
 #: Wall-clock columns: excluded from determinism checks.
 COMPUTE_COLUMNS: tuple[str, ...] = (
@@ -208,6 +214,7 @@ def compute(traj: Trajectory) -> dict[str, float | str]:
         num["jerk_rms"] = jerk_rms(ee, dt)
         steps = np.linalg.norm(np.diff(ee, axis=0), axis=1)
         num["path_length"] = float(steps.sum())
+        num["mean_speed"] = float(steps.sum() / duration) if duration > 0 else float("nan")
         if traj.target_error is not None and dt > 0:
             speed = np.concatenate(([0.0], steps / dt))
             far = np.asarray(traj.target_error, dtype=float) > WAIT_DISTANCE
@@ -236,6 +243,10 @@ def compute(traj: Trajectory) -> dict[str, float | str]:
             if n > 0
             else float("nan")
         )
+    if traj.places is not None:
+        num["success"] = float(num["cycles"] >= 1)
+    elif traj.target_error is not None:
+        num["success"] = float(num["target_error_final"] <= SUCCESS_DISTANCE)
     num["solve_us_per_tick"] = traj.solve_time / total_ticks * 1e6 if total_ticks else 0.0
     num["step_us_per_tick"] = traj.step_wall / total_ticks * 1e6 if total_ticks else float("nan")
     num["predictor_ms_per_call"] = (

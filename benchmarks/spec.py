@@ -10,6 +10,12 @@ An experiment file holds (every field checked; an unknown or mistyped one is a c
 - ``[filter]``: defaults of every condition (see :data:`CONDITION_KEYS`);
 - ``[[axis]]``: ``name`` and ``levels``; the conditions are the product of the axes' levels,
   each level a ``label`` plus condition keys, merged in axis order.
+
+A condition may also pick the safety ``method`` (``"vfi"``, the default; ``"none"``,
+``"potential_field"``, ``"separation_monitoring"``, with ``method_options``), its own ``env``,
+``policy``, ``duration`` and ``quick_duration`` (so one experiment spans both tasks), and an RL
+policy: ``policy = "agent"`` with ``agent`` (``"sac"`` | ``"ppo"``) and ``trained_with``
+(``"none"`` | ``"vfi"``), the shipped ``baselines/policies/<task>-<agent>-<trained_with>.zip``.
 """
 
 from __future__ import annotations
@@ -25,10 +31,13 @@ from typing import Any
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 #: Bump when a change of the runner or the metrics makes stored episodes stale.
-SUITE_VERSION = 1
+SUITE_VERSION = 2
 
 PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae")
-POLICIES = ("go_to_target", "pick_place")
+POLICIES = ("go_to_target", "pick_place", "agent")
+METHOD_NAMES = ("vfi", "none", "potential_field", "separation_monitoring")
+AGENTS = ("sac", "ppo")
+TRAINED_WITH = ("none", "vfi")
 REGIONS = ("arms", "torso", "head")
 
 TOP_KEYS = {
@@ -60,8 +69,17 @@ CONDITION_KEYS: dict[str, Any] = {
     "scenario": str,
     "params": dict,
     "quick_params": dict,
+    "method": str,
+    "method_options": dict,
+    "env": str,
+    "policy": str,
+    "duration": (int, float),
+    "quick_duration": (int, float),
+    "agent": str,
+    "trained_with": str,
 }
 CONDITION_DEFAULTS: dict[str, Any] = {
+    "method": "vfi",
     "predictor": "none",
     "k_sigma": 0.0,
     "eta_d": 1.0,
@@ -116,6 +134,21 @@ def _check_condition(where: str, cond: dict[str, Any]) -> None:
         raise ExperimentError(
             f"{where}: predictor must be one of {PREDICTORS}; got {cond['predictor']!r}"
         )
+    for key, options in (
+        ("method", METHOD_NAMES), ("policy", POLICIES), ("agent", AGENTS), ("trained_with", TRAINED_WITH)
+    ):
+        if key in cond and cond[key] not in options:
+            raise ExperimentError(f"{where}: {key} must be one of {options}; got {cond[key]!r}")
+    for key in ("duration", "quick_duration"):
+        if key in cond and not cond[key] > 0:
+            raise ExperimentError(f"{where}: {key} must be > 0 s; got {cond[key]!r}")
+    if "env" in cond:
+        import gymnasium as gym
+
+        import hri_gym  # noqa: F401  (registers the envs)
+
+        if cond["env"] not in gym.registry:
+            raise ExperimentError(f"{where}: unknown env {cond['env']!r}")
     if "jacobians" in cond and cond["jacobians"] not in (1, 3):
         raise ExperimentError(f"{where}: jacobians must be 1 or 3; got {cond['jacobians']!r}")
     if "d_safe" in cond:
@@ -225,6 +258,9 @@ def load_experiment(path: str | Path) -> Experiment:
             settings.update(copy.deepcopy(body))
         label = "/".join(lab for lab, _ in combo) or "default"
         conditions.append(Condition(label, settings))
+    for cond in conditions:
+        if cond.settings.get("policy", data["policy"]) == "agent" and "agent" not in cond.settings:
+            raise ExperimentError(f"{where}: condition {cond.label!r} has policy 'agent' but no 'agent' (sac or ppo)")
     labels = [c.label for c in conditions]
     if len(set(labels)) != len(labels):
         raise ExperimentError(f"{where}: condition labels repeat: {labels}")
@@ -253,7 +289,7 @@ def load_experiment(path: str | Path) -> Experiment:
 
 def experiment_names(folder: Path = EXPERIMENTS_DIR) -> list[str]:
     """Names of the experiments in ``folder``, in the suite's order."""
-    order = ["prediction", "jacobians", "entities", "pick-place"]
+    order = ["prediction", "jacobians", "entities", "pick-place", "baselines"]
     names = sorted(p.stem for p in folder.glob("*.toml"))
     return [n for n in order if n in names] + [n for n in names if n not in order]
 
@@ -283,23 +319,32 @@ def episode_specs(
     for cond in exp.conditions:
         s = cond.settings
         scenario = s.get("scenario", exp.scenario["name"])
-        params = dict(exp.scenario.get("params", {}))
+        # The [scenario] table's overrides belong to its scenario, not to another a level picks.
+        own = scenario == exp.scenario["name"]
+        params = dict(exp.scenario.get("params", {})) if own else {}
         params.update(s.get("params", {}))
         if quick:
-            params.update(
-                exp.scenario.get("quick_params", {}) if scenario == exp.scenario["name"] else {}
-            )
+            params.update(exp.scenario.get("quick_params", {}) if own else {})
             params.update(s.get("quick_params", {}))
+        if quick:
+            duration = s.get("quick_duration", s.get("duration", exp.quick_duration))
+        else:
+            duration = s.get("duration", exp.duration)
+        policy = s.get("policy", exp.policy)
         for seed in seeds:
             spec = {
                 "experiment": exp.name,
                 "condition": cond.label,
-                "env": exp.env,
+                "env": s.get("env", exp.env),
                 "env_options": exp.env_options,
-                "policy": exp.policy,
+                "policy": policy,
+                "method": s["method"],
+                "method_options": dict(s.get("method_options", {})),
+                "agent": s.get("agent") if policy == "agent" else None,
+                "trained_with": s.get("trained_with", "none") if policy == "agent" else None,
                 "scenario": scenario,
                 "scenario_params": params,
-                "duration": exp.quick_duration if quick else exp.duration,
+                "duration": float(duration),
                 "predictor": s["predictor"],
                 "k_sigma": float(s["k_sigma"]),
                 "eta_d": float(s["eta_d"]),

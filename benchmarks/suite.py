@@ -103,6 +103,43 @@ def _make_predictor(name: str) -> Any:
     raise ValueError(f"unknown predictor {name!r}")
 
 
+# -- policies -----------------------------------------------------------------------------------
+
+
+def is_pick_place(env_id: str) -> bool:
+    return "PickPlace" in env_id
+
+
+def _task_name(env_id: str) -> str:
+    return "pick_place" if is_pick_place(env_id) else "static_target"
+
+
+def agent_available(spec: dict[str, Any]) -> tuple[bool, str]:
+    """Whether the shipped RL policy of ``spec`` is there and loads here, and why not."""
+    try:
+        from baselines.rl import algorithm_class, policy_path
+
+        algorithm_class(spec["agent"])
+        path = policy_path(_task_name(spec["env"]), spec["agent"], spec["trained_with"])
+    except Exception as err:
+        return False, f"{type(err).__name__}: {err}"
+    if not path.is_file():
+        return False, f"no shipped policy {path.name} (train it with python -m baselines.train --ship)"
+    return True, ""
+
+
+def _make_policy(spec: dict[str, Any], env: Any) -> Any:
+    from hri_gym.policies import GoToTarget, PickPlaceSequencer
+
+    if spec["policy"] == "go_to_target":
+        return GoToTarget()
+    if spec["policy"] == "pick_place":
+        return PickPlaceSequencer()
+    from baselines.rl import load_shipped
+
+    return load_shipped(_task_name(spec["env"]), spec["agent"], spec["trained_with"], env=env)
+
+
 # -- one episode --------------------------------------------------------------------------------
 
 
@@ -130,10 +167,9 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
     import gymnasium as gym
 
     import hri_gym  # noqa: F401
+    from baselines.methods import wrap
     from benchmarks.episode_metrics import REGIONS, Trajectory, compute
     from hri_gym.humans.scripted import ScriptedHuman
-    from hri_gym.policies import GoToTarget, PickPlaceSequencer
-    from hri_gym.safety import SafetyFilter
 
     human = ScriptedHuman(spec["scenario"], floor_z=-TABLE_HEIGHT, **spec["scenario_params"])
     d_safe = spec["d_safe"]
@@ -146,19 +182,27 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
         table_height=TABLE_HEIGHT,
         **spec["env_options"],
     )
-    predictor = _make_predictor(spec["predictor"])
-    timed = TimedPredictor(predictor) if predictor is not None else None
-    env = SafetyFilter(
-        env,
-        predictor=timed,
-        d_safe=d_safe,
-        k_sigma=spec["k_sigma"],
-        eta_d=spec["eta_d"],
-        jacobians=spec["jacobians"],
-        entities=entities,
-        zeta=spec["zeta"],
-    )
-    policy = GoToTarget() if spec["policy"] == "go_to_target" else PickPlaceSequencer()
+    method = spec.get("method", "vfi")
+    timed = None
+    if method == "vfi":
+        predictor = _make_predictor(spec["predictor"])
+        timed = TimedPredictor(predictor) if predictor is not None else None
+        env = wrap(
+            env,
+            "vfi",
+            predictor=timed,
+            d_safe=d_safe,
+            k_sigma=spec["k_sigma"],
+            eta_d=spec["eta_d"],
+            jacobians=spec["jacobians"],
+            entities=entities,
+            zeta=spec["zeta"],
+        )
+    elif method == "none":
+        env = wrap(env, "none")
+    else:
+        env = wrap(env, method, d_safe=d_safe, entities=entities, **spec.get("method_options", {}))
+    policy = _make_policy(spec, env)
     base: Any = env.unwrapped
     n_steps = round(spec["duration"] / base.dt)
     rows: dict[str, list[Any]] = {
@@ -217,7 +261,7 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
         ticks=np.array(rows["ticks"]),
         reasons=rows["reasons"],
         target_error=np.array(rows["target_error"]),
-        places=np.array(rows["places"]) if spec["policy"] == "pick_place" else None,
+        places=np.array(rows["places"]) if is_pick_place(spec["env"]) else None,
         solve_time=float(np.sum(rows["solve"])),
         step_wall=step_wall,
         predictor_time=timed.total if timed else 0.0,
@@ -526,7 +570,11 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
 
     t_start = time.perf_counter()
     out: Path = args.out
-    need_vae = any(c.settings["predictor"] == "vae" for e in experiments for c in e.conditions)
+    need_vae = any(
+        c.settings["predictor"] == "vae" and c.settings["method"] == "vfi"
+        for e in experiments
+        for c in e.conditions
+    )
     vae_ok, why = vae_available() if need_vae else (True, "")
     if not vae_ok:
         print(
@@ -538,8 +586,23 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         seeds = args.seeds or list(range(exp.quick_seeds if args.quick else exp.seeds))
         specs = episode_specs(exp, seeds, args.quick, series_seed=seeds[0])
         if not vae_ok:
-            specs = [s for s in specs if s["predictor"] != "vae"]
+            specs = [s for s in specs if not (s["method"] == "vfi" and s["predictor"] == "vae")]
         all_specs.extend(specs)
+    missing_agents: dict[str, str] = {}
+    for spec in all_specs:
+        if spec["policy"] == "agent":
+            name = f"{_task_name(spec['env'])}-{spec['agent']}-{spec['trained_with']}"
+            if name not in missing_agents:
+                ok, why_not = agent_available(spec)
+                missing_agents[name] = "" if ok else why_not
+    skipped = {k: v for k, v in missing_agents.items() if v}
+    for name, why_not in skipped.items():
+        print(f"note: RL policy {name} is not available ({why_not}); its rows are skipped.", file=sys.stderr)
+    if skipped:
+        all_specs = [
+            s for s in all_specs
+            if not (s["policy"] == "agent" and f"{_task_name(s['env'])}-{s['agent']}-{s['trained_with']}" in skipped)
+        ]
     results: dict[str, dict[str, Any]] = {}
     todo = []
     for spec in all_specs:
@@ -585,7 +648,8 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         plots=not args.no_plots,
         elapsed=time.perf_counter() - t_start,
         quick=args.quick,
-        notes=[] if vae_ok else [f"VAE rows skipped: {why}"],
+        notes=([] if vae_ok else [f"VAE rows skipped: {why}"])
+        + [f"RL rows {name} skipped: {why_not}" for name, why_not in skipped.items()],
     )
     print(text)
     failed = [r for r in ordered if r["status"] != "ok"]

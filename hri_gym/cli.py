@@ -21,7 +21,8 @@ def _parser() -> argparse.ArgumentParser:
         description="Human-aware collision avoidance for robot arms. With no command, runs the "
         "demo episode (`run`): a Panda holds a target while a person walks up to it. Also: "
         "`hri-gym bench ...` (the benchmark suite), `hri-gym live ...` (camera input), "
-        "`hri-gym predictor-train ...` / `predictor-evaluate ...` (the VAE predictor); each "
+        "`hri-gym predictor-train ...` / `predictor-evaluate ...` (the VAE predictor), "
+        "`hri-gym train-agent ...` (an RL baseline); each "
         "takes --help.",
     )
     sub = parser.add_subparsers(dest="command")
@@ -169,6 +170,7 @@ DELEGATED = {
     "live": ("hri_gym.humans.live.app", "main", 'pip install "hri-gym[live]"'),
     "predictor-train": ("hri_gym.humans.prediction.train", "main", 'pip install "hri-gym[predict]"'),
     "predictor-evaluate": ("hri_gym.humans.prediction.evaluate", "main", 'pip install "hri-gym[predict]"'),
+    "train-agent": ("baselines.train", "main", 'pip install "hri-gym[rl]"'),
 }
 
 

@@ -143,3 +143,18 @@ def test_bad_shapes_raise() -> None:
         Trajectory(time=[0, 1], distance=np.zeros((3, 1, 3)), d_safe={"head": 1.0})
     with pytest.raises(ValueError, match="unknown regions"):
         Trajectory(time=[0], distance=np.zeros((1, 1, 3)), d_safe={"nose": 1.0})
+
+
+def test_success_and_mean_speed() -> None:
+    ee = np.zeros((11, 3))
+    ee[:, 0] = np.linspace(0.0, 0.5, 11)  # 0.5 m in 1 s
+    err = np.linspace(0.3, 0.04, 11)
+    m = compute(_traj([2.0] * 11, ee=ee, target_error=err))
+    assert m["mean_speed"] == pytest.approx(0.5)
+    assert m["success"] == 1.0  # ends 4 cm from the target (within 5 cm)
+    m = compute(_traj([2.0] * 11, ee=ee, target_error=err + 0.02))
+    assert m["success"] == 0.0
+    # Pick-and-place: success is a cube placed; none placed is a failure.
+    places = np.array([0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1], dtype=float)
+    assert compute(_traj([2.0] * 11, ee=ee, target_error=err, places=places))["success"] == 1.0
+    assert compute(_traj([2.0] * 11, ee=ee, target_error=err, places=np.zeros(11)))["success"] == 0.0

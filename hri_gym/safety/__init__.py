@@ -10,9 +10,10 @@ from hri_gym.safety.constraints import (
 )
 from hri_gym.safety.filter import FilterConfig, TickReport, VFIFilter
 from hri_gym.safety.qp import FilterProblem, QPSolution, QPSolver, stop_command
-from hri_gym.safety.wrapper import SafetyFilter
+from hri_gym.safety.wrapper import ActionFilterWrapper, SafetyFilter, TickController
 
 __all__ = [
+    "ActionFilterWrapper",
     "FilterConfig",
     "FilterProblem",
     "FloorConstraint",
@@ -24,6 +25,7 @@ __all__ = [
     "QPSolution",
     "QPSolver",
     "SafetyFilter",
+    "TickController",
     "TickReport",
     "VFIFilter",
     "stop_command",

@@ -1,29 +1,118 @@
-"""`SafetyFilter`: a Gymnasium wrapper that runs the VFI filter at every control tick of an env."""
+"""Wrappers that run a per-tick action filter in an env: `SafetyFilter` (VFI) and its base class."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
 from hri_gym.humans.prediction import Predictor
 from hri_gym.humans.skeleton import REGIONS
-from hri_gym.safety.filter import FilterConfig, VFIFilter
+from hri_gym.safety.filter import FilterConfig, TickReport, VFIFilter
 
 
-class SafetyFilter(gym.Wrapper):
+class TickController(Protocol):
+    """What :class:`ActionFilterWrapper` runs: a callable on each control tick with a report.
+
+    ``__call__(tick)`` returns the joint velocity to command (rad/s, shape ``(7,)``) and never
+    raises; ``reset()`` forgets the episode; ``report`` is the last tick's
+    :class:`~hri_gym.safety.TickReport`; ``summary()`` that report as plain values.
+    """
+
+    report: TickReport
+
+    def __call__(self, tick: Any) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+    def summary(self) -> dict[str, Any]: ...
+
+
+class ActionFilterWrapper(gym.Wrapper):
+    """Runs ``controller`` at every control tick of an hri-gym env (not once per policy step)
+    and reports what it did in ``info["safety_filter"]``.
+
+    The VFI :class:`SafetyFilter` and the classic baselines in ``baselines/`` (potential field,
+    speed and separation monitoring, no filter) share this class, so a benchmark swaps one
+    for another without touching its loop. ``info["safety_filter"]`` holds: ``status`` (``"ok"``
+    or ``"stopped"`` at the step's last tick), ``reason`` (why it stopped), ``stopped_ticks``
+    and ``ticks``, ``reasons`` (every stop reason seen in the step), ``margin`` (region ->
+    smallest ``distance - d_safe`` in the step, m, as the controller saw it), ``solve_time_mean``
+    and ``solve_time_max`` (s), plus the controller's own :meth:`TickController.summary`.
+    """
+
+    def __init__(self, env: gym.Env, controller: TickController) -> None:
+        super().__init__(env)
+        base: Any = env.unwrapped  # an HRIEnv or a stand-in with its control-tick hook
+        if not hasattr(base, "set_action_filter"):
+            raise ValueError(
+                f"{type(self).__name__} wraps hri_gym environments; {type(base).__name__} has no control-tick hook"
+            )
+        self.controller = controller
+        base.set_action_filter(self._tick)
+        self._clear()
+
+    def _clear(self) -> None:
+        self._ticks = 0
+        self._stopped = 0
+        self._reasons: set[str] = set()
+        self._margin = np.full(len(REGIONS), np.inf)
+        self._solve_total = 0.0
+        self._solve_max = 0.0
+
+    def _tick(self, tick: Any) -> np.ndarray:
+        qd = self.controller(tick)
+        report = self.controller.report
+        self._ticks += 1
+        if report.stopped:
+            self._stopped += 1
+            self._reasons.add(report.reason.split(":")[0])
+        self._margin = np.fmin(self._margin, report.margin)
+        self._solve_total += report.solve_time
+        self._solve_max = max(self._solve_max, report.solve_time)
+        return qd
+
+    def _info(self) -> dict[str, Any]:
+        last = self.controller.summary()
+        return {
+            **last,
+            "ticks": self._ticks,
+            "stopped_ticks": self._stopped,
+            "reasons": sorted(self._reasons),
+            "margin": {r: float(m) if np.isfinite(m) else float("nan") for r, m in zip(REGIONS, self._margin, strict=True)},
+            "solve_time_mean": self._solve_total / max(self._ticks, 1),
+            "solve_time_max": self._solve_max,
+        }
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self.controller.reset()
+        self._clear()
+        obs, info = self.env.reset(**kwargs)
+        info["safety_filter"] = self._info()
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        self._clear()
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["safety_filter"] = self._info()
+        return obs, float(reward), terminated, truncated, info
+
+    def close(self) -> None:
+        base: Any = self.env.unwrapped
+        base.set_action_filter(None)
+        super().close()
+
+
+class SafetyFilter(ActionFilterWrapper):
     """Wraps ``hri_gym/StaticTarget-v0`` or ``hri_gym/PickPlace-v0`` so that every control tick
     (1 kHz by default, not once per policy step) sends the closest safe joint velocity to what
     the policy asked for (thesis chapter 5). The policy proposes, the filter disposes.
 
-    Each step's ``info["safety_filter"]`` holds: ``status`` (``"ok"`` or ``"stopped"`` at the
-    step's last tick), ``reason`` (why it stopped), ``stopped_ticks`` and ``ticks``, ``reasons``
-    (every stop reason seen in the step), ``n_rows`` and ``active_rows`` (VFI rows in the QP
-    and those at their bound), ``margin`` (region -> smallest ``distance - d_safe`` in the step,
-    m, as the filter saw it: camera view and predictions), ``solve_time_mean`` and
-    ``solve_time_max`` (s).
+    Each step's ``info["safety_filter"]`` holds what :class:`ActionFilterWrapper` reports, plus
+    ``n_rows`` and ``active_rows`` (VFI rows in the QP and those at their bound); ``margin`` is
+    as the filter saw the person: camera view and predictions.
 
     Args:
         env: the environment (any wrapper of an :class:`~hri_gym.envs.base.HRIEnv`).
@@ -47,8 +136,7 @@ class SafetyFilter(gym.Wrapper):
         zeta: bool = False,
         **options: Any,
     ) -> None:
-        super().__init__(env)
-        base: Any = env.unwrapped  # an HRIEnv or a stand-in with its control-tick hook
+        base: Any = env.unwrapped
         if not hasattr(base, "set_action_filter"):
             raise ValueError(
                 f"SafetyFilter wraps hri_gym environments; {type(base).__name__} has no control-tick hook"
@@ -63,59 +151,8 @@ class SafetyFilter(gym.Wrapper):
             **options,
         )
         self.filter = VFIFilter(base.robot, config, predictor, dt=base.control_dt)
-        base.set_action_filter(self._tick)
-        self._clear()
+        super().__init__(env, self.filter)
 
     @property
     def config(self) -> FilterConfig:
         return self.filter.config
-
-    def _clear(self) -> None:
-        self._ticks = 0
-        self._stopped = 0
-        self._reasons: set[str] = set()
-        self._margin = np.full(len(REGIONS), np.inf)
-        self._solve_total = 0.0
-        self._solve_max = 0.0
-
-    def _tick(self, tick: Any) -> np.ndarray:
-        qd = self.filter(tick)
-        report = self.filter.report
-        self._ticks += 1
-        if report.stopped:
-            self._stopped += 1
-            self._reasons.add(report.reason.split(":")[0])
-        self._margin = np.fmin(self._margin, report.margin)
-        self._solve_total += report.solve_time
-        self._solve_max = max(self._solve_max, report.solve_time)
-        return qd
-
-    def _info(self) -> dict[str, Any]:
-        last = self.filter.summary()
-        return {
-            **last,
-            "ticks": self._ticks,
-            "stopped_ticks": self._stopped,
-            "reasons": sorted(self._reasons),
-            "margin": {r: float(m) if np.isfinite(m) else float("nan") for r, m in zip(REGIONS, self._margin, strict=True)},
-            "solve_time_mean": self._solve_total / max(self._ticks, 1),
-            "solve_time_max": self._solve_max,
-        }
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        self.filter.reset()
-        self._clear()
-        obs, info = self.env.reset(**kwargs)
-        info["safety_filter"] = self._info()
-        return obs, info
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        self._clear()
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info["safety_filter"] = self._info()
-        return obs, float(reward), terminated, truncated, info
-
-    def close(self) -> None:
-        base: Any = self.env.unwrapped
-        base.set_action_filter(None)
-        super().close()

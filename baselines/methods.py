@@ -1,0 +1,38 @@
+"""The safety methods a benchmark can put between a policy and the robot, by name."""
+
+from __future__ import annotations
+
+import difflib
+from typing import Any
+
+import gymnasium as gym
+
+from baselines.no_filter import NoFilter
+from baselines.potential_field import PotentialField
+from baselines.separation_monitoring import SpeedSeparationMonitoring
+from hri_gym.safety.wrapper import ActionFilterWrapper, SafetyFilter
+
+#: name -> wrapper class; each takes ``(env, **options)`` and reports ``info["safety_filter"]``.
+METHODS: dict[str, type[ActionFilterWrapper]] = {
+    "none": NoFilter,
+    "vfi": SafetyFilter,
+    "potential_field": PotentialField,
+    "separation_monitoring": SpeedSeparationMonitoring,
+}
+
+
+def check_method(name: str) -> str:
+    """``name`` if it is a known method, else a ValueError that lists them."""
+    if name not in METHODS:
+        close = difflib.get_close_matches(name, list(METHODS), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"unknown safety method {name!r}{hint}; choose from: {', '.join(METHODS)}")
+    return name
+
+
+def wrap(env: gym.Env, method: str, **options: Any) -> ActionFilterWrapper:
+    """``env`` behind the safety method ``method`` (``"none"``, ``"vfi"``, ``"potential_field"``,
+    ``"separation_monitoring"``); ``options`` go to its wrapper (for ``"vfi"`` those of
+    :class:`~hri_gym.safety.SafetyFilter`, e.g. ``predictor``; the classic methods take
+    ``d_safe``, ``entities`` and their config fields)."""
+    return METHODS[check_method(method)](env, **options)

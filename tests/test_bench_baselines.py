@@ -1,0 +1,119 @@
+"""`hri-gym bench baselines`: the experiment file, the new condition keys, and a tiny run with
+every method and an RL agent on both tasks."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from benchmarks import suite
+from benchmarks.spec import ExperimentError, episode_specs, load_experiment, resolve
+
+TINY = """
+title = "tiny baselines"
+env = "hri_gym/StaticTarget-v0"
+policy = "go_to_target"
+duration = 1.0
+headline = ["success", "time_inside_any", "stop_fraction", "mean_speed"]
+
+[scenario]
+name = "approach_stay_leave"
+params = { start_distance = 1.2, stay_distance = 0.5, wait = 0.0, stay = 1.0, away = 0.5 }
+
+[filter]
+d_safe = { arms = 0.4, torso = 0.5, head = 0.6 }
+
+[[axis]]
+name = "task"
+levels = [
+  { label = "static" },
+  { label = "pick", env = "hri_gym/PickPlace-v0", policy = "pick_place", scenario = "beside_path", params = {}, duration = 1.2 },
+]
+
+[[axis]]
+name = "controller"
+levels = [
+  { label = "none", method = "none" },
+  { label = "vfi", method = "vfi", predictor = "constant_velocity" },
+  { label = "apf", method = "potential_field", method_options = { influence = 0.3 } },
+  { label = "ssm", method = "separation_monitoring" },
+  { label = "sac", policy = "agent", agent = "sac", trained_with = "none", method = "none" },
+]
+"""
+
+
+def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None:
+    exp = resolve("baselines")
+    assert len(exp.conditions) == 22  # 2 tasks x (5 scripted + 2 agents x 3 regimes)
+    specs = episode_specs(exp, [0], quick=False, series_seed=0)
+    envs = {s["env"] for s in specs}
+    assert envs == {"hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"}
+    methods = {(s["policy"], s["method"]) for s in specs}
+    assert {("go_to_target", m) for m in ("none", "vfi", "potential_field", "separation_monitoring")} <= methods
+    agents = {(s["agent"], s["trained_with"], s["method"]) for s in specs if s["policy"] == "agent"}
+    assert agents == {
+        (a, trained, method)
+        for a in ("sac", "ppo")
+        for trained, method in (("none", "none"), ("vfi", "vfi"), ("none", "vfi"))
+    }
+    pick = [s for s in specs if s["env"] == "hri_gym/PickPlace-v0"]
+    assert {s["policy"] for s in pick} == {"pick_place", "agent"}
+    assert {s["scenario"] for s in pick} == {"beside_path"}
+    assert {s["duration"] for s in pick} == {20.0}
+
+
+@pytest.mark.parametrize(
+    ("level", "message"),
+    [
+        ('{ label = "x", method = "shield" }', "method must be one of"),
+        ('{ label = "x", policy = "agent" }', "has policy 'agent' but no 'agent'"),
+        ('{ label = "x", policy = "agent", agent = "sac", trained_with = "cbf" }', "trained_with must be one of"),
+        ('{ label = "x", env = "hri_gym/Nope-v0" }', "unknown env"),
+        ('{ label = "x", duration = -1.0 }', "duration must be > 0"),
+    ],
+)
+def test_bad_condition_keys_are_clear_errors(tmp_path: Path, level: str, message: str) -> None:
+    head, _, _ = TINY.partition("[[axis]]")
+    path = tmp_path / "bad.toml"
+    path.write_text(head + f'[[axis]]\nname = "a"\nlevels = [{level}]\n')
+    with pytest.raises(ExperimentError, match=message):
+        load_experiment(path)
+
+
+def test_tiny_baselines_run_on_both_tasks(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    out = tmp_path / "out"
+    assert suite.main([str(path), "--seeds", "1", "--out", str(out), "--workers", "1", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    with (out / "episodes.csv").open() as f:
+        rows = {r["condition"]: r for r in csv.DictReader(f)}
+    assert set(rows) == {f"{t}/{c}" for t in ("static", "pick") for c in ("none", "vfi", "apf", "ssm", "sac")}
+    assert {r["status"] for r in rows.values()} == {"ok"}
+    for label in ("success", "mean_speed", "time_inside_any"):
+        assert label in text
+    assert float(rows["static/none"]["stop_fraction"]) == 0.0
+    assert float(rows["pick/sac"]["duration_s"]) == pytest.approx(1.2, abs=0.03)
+
+
+def test_missing_agent_rows_are_skipped_with_a_note(tmp_path: Path, monkeypatch, capsys) -> None:
+    import baselines.rl
+
+    monkeypatch.setattr(baselines.rl, "POLICY_DIR", tmp_path / "empty")
+    head, _, _ = TINY.partition("[[axis]]")
+    path = tmp_path / "tiny.toml"
+    path.write_text(
+        head
+        + '[[axis]]\nname = "c"\nlevels = [{ label = "none", method = "none" }, '
+        '{ label = "ppo", policy = "agent", agent = "ppo", trained_with = "vfi", method = "vfi" }]\n'
+    )
+    out = tmp_path / "out"
+    assert suite.main([str(path), "--seeds", "1", "--out", str(out), "--workers", "1", "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert "RL policy static_target-ppo-vfi is not available" in err
+    with (out / "episodes.csv").open() as f:
+        assert [r["condition"] for r in csv.DictReader(f)] == ["none"]
+    assert "RL rows static_target-ppo-vfi skipped" in (out / "summary.md").read_text()
