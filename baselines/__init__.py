@@ -2,7 +2,12 @@
 
 from baselines.methods import METHODS, check_method, wrap
 from baselines.no_filter import NoFilter, PassThrough
-from baselines.potential_field import PotentialField, PotentialFieldConfig, PotentialFieldController, repulsion
+from baselines.potential_field import (
+    PotentialField,
+    PotentialFieldConfig,
+    PotentialFieldController,
+    repulsion,
+)
 from baselines.reactive import HumanGate, ReactiveController
 from baselines.separation_monitoring import (
     PROTECTIVE_STOP,

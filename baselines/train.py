@@ -181,8 +181,12 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     if ckpt and args.resume and stats_file is not None and stats_file.is_file():
         venv = VecNormalize.load(str(stats_file), venv)
     else:
-        # Observations mix radians, m/s and metres; rewards are metres per step.
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=HYPERPARAMETERS[args.algo]["gamma"])
+        # Observations mix radians, m/s and metres. PPO's value targets also get scaled
+        # returns; SAC learns from the raw reward (scaling it changes its entropy trade-off).
+        venv = VecNormalize(
+            venv, norm_obs=True, norm_reward=args.algo == "ppo", clip_obs=10.0,
+            gamma=HYPERPARAMETERS[args.algo]["gamma"],
+        )
     if ckpt and args.resume:
         model = cls.load(ckpt[0], env=venv, device="cpu", tensorboard_log=tb)
         buffer = out / "checkpoints" / f"model_replay_buffer_{ckpt[1]}_steps.pkl"

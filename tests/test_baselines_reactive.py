@@ -4,6 +4,8 @@ environments behind the same interface as the VFI filter."""
 
 from __future__ import annotations
 
+import itertools
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -79,7 +81,7 @@ def test_repulsion_follows_khatibs_law() -> None:
     assert np.linalg.norm(at_boundary) == pytest.approx(0.5)  # balances the fastest nominal
     assert np.allclose(at_boundary / np.linalg.norm(at_boundary), n)
     speeds = [np.linalg.norm(repulsion(d, n, 0.6, cfg)) for d in np.linspace(0.3, 0.85, 30)]
-    assert all(a >= b for a, b in zip(speeds, speeds[1:], strict=False))  # stronger when nearer
+    assert all(a >= b for a, b in itertools.pairwise(speeds))  # stronger when nearer
     assert np.linalg.norm(repulsion(0.01, n, 0.6, cfg)) == pytest.approx(1.5)  # capped
 
 
@@ -108,12 +110,12 @@ def test_potential_field_keeps_a_still_person_out_in_the_env() -> None:
     target = np.array([0.5, 0.0, 0.5])
     body = head_at(target + 0.45 * AWAY).positions  # 0.45 m from the target, inside 0.6 m
     env = PotentialField(StaticTargetEnv(human=ArrayHuman(body[None]), target=target, d_safe=HEAD_ONLY, control_hz=500))
-    obs, info = env.reset(seed=0)
+    _, info = env.reset(seed=0)
     assert info["distance"]["head"] == pytest.approx(0.45, abs=1e-3)
     head = []
     for _ in range(150):  # 3 s; the policy keeps asking for the target
         v = 2.0 * (info["target"] - info["ee_position"])
-        obs, _, _, _, info = env.step(np.clip(v, -0.5, 0.5))
+        _, _, _, _, info = env.step(np.clip(v, -0.5, 0.5))
         head.append(info["distance"]["head"])
     assert min(head[-50:]) > 0.6  # pushed out of the safe distance and held there
     assert max(head) < 0.85  # no further than the field reaches
@@ -179,12 +181,12 @@ def test_separation_monitoring_stops_while_the_person_is_near_and_resumes_in_the
     env = SpeedSeparationMonitoring(
         StaticTargetEnv(human=ArrayHuman(frames), target=target, d_safe=HEAD_ONLY, control_hz=500)
     )
-    obs, info = env.reset(seed=0)
+    _, info = env.reset(seed=0)
     start = info["ee_position"].copy()
     action = np.array([0.1, 0.0, 0.0])  # the policy wants to move away along x
     moved, stopped = [], []
     for _ in range(150):
-        obs, _, _, _, info = env.step(action)
+        _obs, _, _, _, info = env.step(action)
         moved.append(float(np.linalg.norm(info["ee_position"] - start)))
         stopped.append(info["safety_filter"]["stopped_ticks"])
     assert moved[90] < 1e-3  # held still while the person stood near (until 2 s)
@@ -238,9 +240,9 @@ def test_every_method_wraps_the_envs_with_the_filters_interface(method) -> None:
     for env_id in ("hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"):
         env = wrap(gym.make(env_id, control_hz=500), method)
         check_env(env.unwrapped, skip_render_check=True)
-        obs, info = env.reset(seed=1)
+        env.reset(seed=1)
         for _ in range(3):
-            obs, _, _, _, info = env.step(env.action_space.sample())
+            _, _, _, _, info = env.step(env.action_space.sample())
         report = info["safety_filter"]
         assert set(report) >= {"status", "reason", "ticks", "stopped_ticks", "reasons", "margin", "solve_time_mean", "solve_time_max"}
         assert report["ticks"] == env.unwrapped.n_substeps

@@ -106,7 +106,7 @@ def _copy_without_record(out: Path, tmp_path: Path) -> Path:
 
 
 def test_unknown_names_are_clear_errors(capsys) -> None:
-    with pytest.raises(AgentError, match="unknown algorithm 'dqn'.*sac, ppo"):
+    with pytest.raises(AgentError, match=r"unknown algorithm .dqn.*sac, ppo"):
         algorithm_class("dqn")
     with pytest.raises(AgentError, match="did you mean 'pick_place'"):
         make_env("pick_plce", "none")
