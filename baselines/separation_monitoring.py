@@ -37,14 +37,17 @@ class SeparationConfig:
     Attributes:
         human_speed: ``v_h`` (m/s): 1.6 m/s, the walking speed ISO 13855 assumes.
         reaction_time: ``T_r`` (s): camera frame, pose estimation and the controller's latency.
-        deceleration: ``a`` (m/s^2): braking deceleration of the robot's points.
+        deceleration: ``a`` (m/s^2): braking deceleration of the robot's points. The simulated
+            Panda, braking each joint at its acceleration limit from 0.5 m/s near the
+            static target, stops within 0.012-0.071 m (1.76-10.2 m/s^2 equivalent, slowest
+            along +x): 1.5 m/s^2 is on the safe side of that.
         uncertainty: ``Z = Z_d + Z_r`` (m): the camera's and the robot's position uncertainty.
         resume_margin: hysteresis before resuming (m).
     """
 
     human_speed: float = 1.6
     reaction_time: float = 0.1
-    deceleration: float = 2.0
+    deceleration: float = 1.5
     uncertainty: float = 0.05
     resume_margin: float = 0.05
 

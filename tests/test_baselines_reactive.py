@@ -196,6 +196,28 @@ def test_separation_monitoring_stops_while_the_person_is_near_and_resumes_in_the
     assert stopped[-1] == 0
 
 
+@pytest.mark.parametrize("direction", [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, 0, 1)])
+def test_the_monitors_braking_assumption_holds_for_the_simulated_panda(direction) -> None:
+    """The protective distance counts on ``v^2 / (2 a)`` of braking: the simulated robot, each
+    joint braking at its acceleration limit, must stop within that."""
+    env = StaticTargetEnv(human="out_of_reach", control_hz=500)
+    env.reset(seed=0)
+    v = 0.5 * np.array(direction, dtype=float)
+    for _ in range(15):  # up to speed
+        env.step(v)
+    lim = env.limits
+    env.set_action_filter(
+        lambda t: stop_command(t.qd_previous - lim.qdd_max * t.dt, t.qd_previous + lim.qdd_max * t.dt)
+    )
+    start = env.ee_position
+    travelled = 0.0
+    for _ in range(25):
+        env.step(v)
+        travelled = max(travelled, float(np.linalg.norm(env.ee_position - start)))
+    assert np.linalg.norm(env.qd) < 1e-3  # stopped
+    assert travelled <= 0.5**2 / (2 * SeparationConfig().deceleration)
+
+
 # ---------------------------------------------------------------------------------------------
 # Shared behaviour: bad input stops, the interface matches the VFI filter's
 # ---------------------------------------------------------------------------------------------
