@@ -161,6 +161,65 @@ def _fit_torso_weight(
     return out
 
 
+#: Slopes tried for the log squared Mahalanobis distance in the joint speed feature (twice the
+#: slope of the log scale). Not negative: a livelier joint is never taken as more predictable.
+_SPEED_SLOPE_GRID = np.linspace(0.0, 4.0, 41)
+#: Forecast frames (either side and the frame itself) whose losses choose one frame's slope.
+_SPEED_SLOPE_FRAMES = 2
+#: Fewest observations of a joint and frame for a recording group to set its scale.
+_MIN_GROUP_OBSERVATIONS = 20
+
+
+def _pinball(u: np.ndarray, q: float) -> np.ndarray:
+    return np.where(u >= 0, q * u, (q - 1) * u)
+
+
+def _fit_speed_slope(y: np.ndarray, observed: np.ndarray, x: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """``(H, 9)`` slope ``b`` of the 95 % quantile of ``y`` (log squared Mahalanobis distances,
+    ``(n, H, 9)``) in the joint speed feature ``x`` ``(n, 9)``, by quantile regression with one
+    intercept per recording group (``group`` ``(n,)``) and frame: so that the slope comes from
+    the speed variation within a group, not from one group being both faster and better covered
+    than another. The losses of neighbouring frames are pooled, which steadies the slope."""
+    groups = [np.flatnonzero(group == g) for g in np.unique(group)]
+    h = y.shape[1]
+    loss = np.zeros((len(_SPEED_SLOPE_GRID), *y.shape[1:]))
+    for i, b in enumerate(_SPEED_SLOPE_GRID):
+        u = np.where(observed, y - b * x[:, None, :], np.nan)
+        for idx in groups:
+            ug = u[idx]
+            q = np.nanquantile(ug, 0.95, axis=0)
+            loss[i] += np.nansum(_pinball(ug - q, 0.95), axis=0)
+    w = _SPEED_SLOPE_FRAMES
+    pooled = np.stack([loss[:, max(k - w, 0) : k + w + 1].sum(axis=1) for k in range(h)], axis=1)
+    out: np.ndarray = _SPEED_SLOPE_GRID[np.argmin(pooled, axis=0)]
+    return out
+
+
+def _worst_group_scale(y: np.ndarray, observed: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """``(H, 9)`` factor on the sigma such that, in every recording group (with enough
+    observations), 95 % of the joint's positions lie inside the 95 % region: the coverage bar
+    holds per data set, and a group that needs a larger sigma must not be averaged away by
+    calmer ones."""
+    h, j = y.shape[1:]
+    log_q = np.full((h, j), -np.inf)
+    for g in np.unique(group):
+        sel = group == g
+        u = np.where(observed[sel], y[sel], np.nan)
+        enough = observed[sel].sum(axis=0) >= _MIN_GROUP_OBSERVATIONS
+        if enough.any():
+            q = np.nanquantile(u, 0.95, axis=0)
+            log_q = np.where(enough, np.maximum(log_q, q), log_q)
+    # Joints and frames no group observed often enough: every observation together.
+    rest = ~np.isfinite(log_q)
+    if rest.any():
+        seen = observed.any(axis=0)
+        with np.errstate(all="ignore"):
+            q = np.nanquantile(np.where(observed, y, np.nan), 0.95, axis=0)
+        log_q = np.where(rest, np.where(seen, q, np.log(_CHI2_3_95)), log_q)
+    out: np.ndarray = np.sqrt(np.exp(np.maximum(log_q, np.log(1e-12))) / _CHI2_3_95)
+    return out
+
+
 def calibrate_sigma(predictor: Any, windows: Windows) -> tuple[Any, dict[str, Any]]:
     """Fit a :class:`SigmaCalibration` for ``predictor`` on (validation) ``windows``.
 
@@ -168,7 +227,10 @@ def calibrate_sigma(predictor: Any, windows: Windows) -> tuple[Any, dict[str, An
        forecast's error as a linear function of the torso's recent motion
        (:func:`~hri_gym.humans.prediction.vae_predictor.torso_motion`), maximum likelihood;
     2. the scale: per joint and frame, the factor that makes the 3-D 95 % region of the model
-       sigma (with the torso sigma) hold 95 % of the true positions;
+       sigma (with the torso sigma) hold 95 % of the true positions, growing with the joint's
+       recent speed (:func:`~hri_gym.humans.prediction.vae_predictor.joint_speed`; the slope by
+       quantile regression within recording groups, :func:`_fit_speed_slope`), and set so that
+       this holds in each data set of ``windows`` (:func:`_worst_group_scale`);
     3. the zero-velocity fallback's sigma, the same way.
 
     Returns:
@@ -183,7 +245,7 @@ def calibrate_sigma(predictor: Any, windows: Windows) -> tuple[Any, dict[str, An
     obs = res.observed[ok]
     # 1. torso sigma in the body frame: log-variance linear in the motion features, maximum
     #    likelihood (a convex problem: Newton's method) per forecast frame and axis.
-    from hri_gym.humans.prediction.vae_predictor import torso_motion
+    from hri_gym.humans.prediction.vae_predictor import joint_speed, torso_motion
 
     err = res.truth[ok, :, TORSO] - res.mean[ok, :, TORSO]  # (n, H, 3)
     err_body = rep.rotate_z(err, -res.yaw[ok])
@@ -210,8 +272,12 @@ def calibrate_sigma(predictor: Any, windows: Windows) -> tuple[Any, dict[str, An
     torso_scale = _fit_torso_weight(r2, limb_var, torso_var, obs)
     var = limb_var + torso_scale[None, :, :, None] ** 2 * torso_var
     m2 = (r2 / np.maximum(var, 1e-18)).sum(-1)
-    scale = _quantile_scale(m2, obs)
-    calibration = SigmaCalibration(scale, log_var, zero_velocity_sigma, torso_scale)
+    y = np.log(np.maximum(m2, 1e-30))
+    speed = joint_speed(hist)
+    group = res.dataset[ok]
+    slope = _fit_speed_slope(y, obs, speed, group)
+    scale = _worst_group_scale(y - slope[None] * speed[:, None, :], obs, group)
+    calibration = SigmaCalibration(scale, log_var, zero_velocity_sigma, torso_scale, slope / 2)
     predictor.calibration = calibration
     figures = {
         "windows": len(windows),
@@ -219,6 +285,10 @@ def calibrate_sigma(predictor: Any, windows: Windows) -> tuple[Any, dict[str, An
         "torso_log_var_frame_50": np.round(log_var[-1], 3).tolist(),
         "scale_mean_per_joint": dict(zip(JOINT_NAMES, np.round(scale.mean(axis=0), 3).tolist(), strict=True)),
         "torso_scale_mean_per_joint": dict(zip(JOINT_NAMES, np.round(torso_scale.mean(axis=0), 3).tolist(), strict=True)),
+        "speed_slope_mean_per_joint": dict(zip(JOINT_NAMES, np.round(slope.mean(axis=0) / 2, 3).tolist(), strict=True)),
+        "groups": sorted(set(group.tolist())),
+        "method": "scale * exp(speed_slope * joint_speed): slope by within-group quantile regression, "
+                  "scale the largest of the groups' 95 % quantiles",
     }
     return calibration, figures
 

@@ -10,7 +10,9 @@ sigma: a torso sigma that grows with the person's recent torso motion, fitted on
 residuals, is added to every joint; see :class:`SigmaCalibration`) and everything else
 (the faded offset, the normalisation, sensor noise): a per-joint, per-frame scale calibrated on
 held-out validation recordings so that the 3-D 95 % region ``sum(((x - mean) / sigma)^2) <= 7.81``
-holds 95 % of the true positions. Where the VAE can't run (limb lengths or heading not
+holds 95 % of the true positions. The scale grows with the joint's recent speed
+(:func:`joint_speed`): the model's own sigma under-reacts to a lively person, so a constant scale
+fitted on calm people would not hold for lively ones. Where the VAE can't run (limb lengths or heading not
 estimable yet, a joint unobserved for too long) the predictor falls back to zero velocity with
 its own calibrated sigma and says so in the result (:class:`VAEPrediction`).
 
@@ -49,6 +51,7 @@ __all__ = [
     "SigmaCalibration",
     "VAEPrediction",
     "VAEPredictor",
+    "joint_speed",
     "torso_motion",
 ]
 
@@ -94,6 +97,28 @@ def torso_motion(positions: np.ndarray) -> np.ndarray:
     return np.stack([np.ones_like(speed), np.log(speed + floor), np.log(reach + floor)], axis=-1)
 
 
+#: Frames over which each joint's recent speed is measured (the feature of the limb scale).
+JOINT_SPEED_FRAMES = 5
+#: Added to the joint speeds (m/s) before their logarithm: below it, speed differences are noise.
+JOINT_SPEED_FLOOR = 0.05
+#: Joint speed (m/s) at which the speed-dependent scale equals ``SigmaCalibration.scale``.
+JOINT_SPEED_REF = 0.3
+#: Version of the calibration's dict form; 1 (no ``version`` key): no speed-dependent scale.
+CALIBRATION_VERSION = 2
+
+
+def joint_speed(positions: np.ndarray) -> np.ndarray:
+    """``(B, 9)`` feature of filled histories ``(B, L, 9, 3)`` for the limb scale: the log of each
+    joint's mean speed over the last :data:`JOINT_SPEED_FRAMES` frames (m/s at 30 Hz), plus
+    :data:`JOINT_SPEED_FLOOR`, relative to :data:`JOINT_SPEED_REF` (0 at that speed)."""
+    k = JOINT_SPEED_FRAMES
+    step = np.linalg.norm(np.diff(positions[:, -1 - k :], axis=1), axis=-1)  # (B, k, 9)
+    speed = step.mean(axis=1) * DEFAULT_RATE_HZ
+    floor = JOINT_SPEED_FLOOR
+    out: np.ndarray = np.log((speed + floor) / (JOINT_SPEED_REF + floor))
+    return out
+
+
 @dataclass(frozen=True)
 class SigmaCalibration:
     """The parts of the world-frame sigma measured on validation recordings.
@@ -104,36 +129,44 @@ class SigmaCalibration:
     fitted by maximum likelihood, and added to every joint's variance.
 
     Each joint's variance, per forecast frame and body-frame axis, is
-    ``scale^2 * (limb_var + torso_scale^2 * torso_var)``: ``limb_var`` the limb model's own
+    ``s^2 * (limb_var + torso_scale^2 * torso_var)``: ``limb_var`` the limb model's own
     (normalised units times the point's chain of limb lengths, squared; none for the torso
-    point), ``torso_var`` the torso error's; then rotated to the world axes.
+    point), ``torso_var`` the torso error's; then rotated to the world axes. The factor
+    ``s = scale * exp(speed_slope * joint_speed)`` grows with the joint's recent speed
+    (:func:`joint_speed`, 0 at :data:`JOINT_SPEED_REF`).
 
     Attributes:
-        scale: ``(H, 9)`` factor on the combined sigma of each joint and forecast frame.
+        scale: ``(H, 9)`` factor on the combined sigma of each joint and forecast frame, at the
+            reference speed.
         torso_log_var: ``(H, 3, 3)`` weights of the torso error's log-variance: frame, body-frame
             axis (forward, left, up), feature.
         zero_velocity_sigma: ``(H, 9)`` per-axis sigma (m) of the zero-velocity fallback, such
             that its 3-D 95 % region holds 95 % of the validation positions.
         torso_scale: ``(H, 9)`` weight of the torso's variance in each joint's (None: 1).
+        speed_slope: ``(H, 9)`` slope of the log of each joint's factor in :func:`joint_speed`
+            (None: 0, a constant factor, as calibrations of version 1 have).
     """
 
     scale: np.ndarray
     torso_log_var: np.ndarray
     zero_velocity_sigma: np.ndarray
     torso_scale: np.ndarray | None = None
+    speed_slope: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.torso_scale is None:
             object.__setattr__(self, "torso_scale", np.ones(np.shape(self.scale)))
-        for name in ("scale", "torso_log_var", "zero_velocity_sigma", "torso_scale"):
+        if self.speed_slope is None:
+            object.__setattr__(self, "speed_slope", np.zeros(np.shape(self.scale)))
+        for name in ("scale", "torso_log_var", "zero_velocity_sigma", "torso_scale", "speed_slope"):
             arr = np.array(getattr(self, name), dtype=float)
-            if not np.isfinite(arr).all() or (name != "torso_log_var" and (arr < 0).any()):
+            if not np.isfinite(arr).all() or (name not in ("torso_log_var", "speed_slope") and (arr < 0).any()):
                 raise ValueError(f"SigmaCalibration.{name} must be finite (and >= 0 for sigmas and scales)")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         h = self.scale.shape[0] if self.scale.ndim else 0
         shapes = {"scale": (h, N_JOINTS), "torso_log_var": (h, 3, 3), "zero_velocity_sigma": (h, N_JOINTS),
-                  "torso_scale": (h, N_JOINTS)}
+                  "torso_scale": (h, N_JOINTS), "speed_slope": (h, N_JOINTS)}
         got = {k: getattr(self, k).shape for k in shapes}
         if got != shapes:
             raise ValueError(f"SigmaCalibration shapes must be {shapes} for H = {h} frames; got {got}")
@@ -149,10 +182,20 @@ class SigmaCalibration:
         """``(B, H, 3)`` torso error variance (m^2) for :func:`torso_motion` features ``(B, 3)``."""
         return np.exp(np.tensordot(motion, self.torso_log_var, axes=([1], [2])))
 
+    def joint_scale(self, speed: np.ndarray) -> np.ndarray:
+        """``(B, H, 9)`` factor on each joint's sigma for :func:`joint_speed` features ``(B, 9)``."""
+        assert self.speed_slope is not None
+        if not self.speed_slope.any():  # version 1: skip the exponential
+            return np.broadcast_to(self.scale, (speed.shape[0], *self.scale.shape))
+        out: np.ndarray = self.scale * np.exp(self.speed_slope * speed[:, None, :])
+        return out
+
     def to_dict(self) -> dict[str, Any]:
-        assert self.torso_scale is not None
+        assert self.torso_scale is not None and self.speed_slope is not None
         return {
+            "version": CALIBRATION_VERSION,
             "scale": np.round(self.scale, 5).tolist(),
+            "speed_slope": np.round(self.speed_slope, 5).tolist(),
             "torso_scale": np.round(self.torso_scale, 5).tolist(),
             "torso_log_var": np.round(self.torso_log_var, 5).tolist(),
             "zero_velocity_sigma": np.round(self.zero_velocity_sigma, 6).tolist(),
@@ -160,12 +203,20 @@ class SigmaCalibration:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SigmaCalibration:
+        """Read :meth:`to_dict`'s form, of this version or an older one (missing parts default)."""
+        version = data.get("version", 1)
+        if not isinstance(version, int) or not 1 <= version <= CALIBRATION_VERSION:
+            raise WeightsError(
+                f"bad sigma calibration in the record: version {version!r} (this hri_gym reads 1 to "
+                f"{CALIBRATION_VERSION})"
+            )
         try:
             return cls(
                 np.asarray(data["scale"], dtype=float),
                 np.asarray(data["torso_log_var"], dtype=float),
                 np.asarray(data["zero_velocity_sigma"], dtype=float),
                 np.asarray(data["torso_scale"], dtype=float) if "torso_scale" in data else None,
+                np.asarray(data["speed_slope"], dtype=float) if "speed_slope" in data else None,
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise WeightsError(f"bad sigma calibration in the record: {exc}") from exc
@@ -422,7 +473,7 @@ class VAEPredictor:
         vx, vy = var[..., 0], var[..., 1]
         world_var = np.stack([c * c * vx + s * s * vy, s * s * vx + c * c * vy, var[..., 2]], axis=-1)
         raw_sigma = np.sqrt(world_var)
-        sigma = raw_sigma * self.calibration.scale[None, :, :, None]
+        sigma = raw_sigma * self.calibration.joint_scale(joint_speed(pos))[..., None]
         return mean, raw_mean, sigma, raw_sigma, sl
 
     def _staleness(self, valid: np.ndarray) -> np.ndarray:
