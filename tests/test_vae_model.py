@@ -303,3 +303,75 @@ def test_the_torso_sigma_grows_with_the_torso_motion(random_predictor: VAEPredic
     s_still = p.predict(still).sigma[:, 0]
     s_walk = p.predict(walking).sigma[:, 0]
     assert (s_walk > 2 * s_still).all()
+
+
+def test_calibration_version_2_round_trips_and_version_1_still_loads() -> None:
+    rng = np.random.default_rng(0)
+    slope = rng.uniform(0.0, 1.0, (50, N_JOINTS))
+    cal = SigmaCalibration(np.ones((50, 9)), np.zeros((50, 3, 3)), np.zeros((50, 9)), speed_slope=slope)
+    data = cal.to_dict()
+    assert data["version"] == 2
+    back = SigmaCalibration.from_dict(data)
+    np.testing.assert_allclose(back.speed_slope, slope, atol=1e-5)
+    # A record written before the speed-dependent scale (no version, slope or torso weight).
+    old = {k: data[k] for k in ("scale", "torso_log_var", "zero_velocity_sigma")}
+    v1 = SigmaCalibration.from_dict(old)
+    assert not v1.speed_slope.any() and (v1.torso_scale == 1).all()
+    np.testing.assert_array_equal(v1.joint_scale(np.zeros((2, 9)) + 3.0), np.ones((2, 50, 9)))
+    with pytest.raises(WeightsError, match="version"):
+        SigmaCalibration.from_dict({**data, "version": 3})
+    with pytest.raises(WeightsError, match="shapes"):
+        SigmaCalibration.from_dict({**data, "speed_slope": np.zeros((50, 8)).tolist()})
+
+
+def test_the_limb_sigma_grows_with_the_joint_speed(random_predictor: VAEPredictor) -> None:
+    from hri_gym.humans.prediction.vae_predictor import JOINT_SPEED_REF, joint_speed
+
+    still = np.repeat(STANDING[None], 50, axis=0)
+    waving = still.copy()
+    waving[:, L_HAND, 2] += 0.15 * np.sin(np.arange(50) / 30.0 * 2 * math.pi)
+    f = joint_speed(np.stack([still, waving]))
+    assert f[1, L_HAND] > f[0, L_HAND] and f[1, 0] == f[0, 0]
+    at_ref = still.copy()
+    at_ref[:, L_HAND, 0] += np.arange(50) * JOINT_SPEED_REF / 30.0
+    assert abs(joint_speed(at_ref[None])[0, L_HAND]) < 1e-9  # the scale is `scale` at the reference
+    slope = np.full((50, 9), 0.5)
+    base = SigmaCalibration(np.ones((50, 9)), np.zeros((50, 3, 3)), np.zeros((50, 9)))
+    cal = SigmaCalibration(np.ones((50, 9)), np.zeros((50, 3, 3)), np.zeros((50, 9)), speed_slope=slope)
+    p0 = VAEPredictor(random_predictor.limbs, random_predictor.torso, base, num_threads=None)
+    p1 = VAEPredictor(random_predictor.limbs, random_predictor.torso, cal, num_threads=None)
+    ratio = p1.predict(waving).sigma / p0.predict(waving).sigma
+    np.testing.assert_allclose(ratio[:, L_HAND], np.exp(0.5 * f[1, L_HAND]))
+    np.testing.assert_allclose(ratio[:, 0], np.exp(0.5 * f[1, 0]))
+
+
+def test_speed_calibration_covers_each_group_and_speed_on_a_synthetic_set() -> None:
+    from hri_gym.humans.prediction import evaluate as ev
+
+    # Squared Mahalanobis distances of unit-sigma Gaussians, whose true sigma grows with the
+    # speed feature (log slope 0.4) and is 1.3 times larger in the second group, which is also
+    # slower: a pooled regression would find the slope too small, a pooled scale too small for it.
+    rng = np.random.default_rng(1)
+    n, h = 6000, 4
+    group = np.where(np.arange(n) < n // 2, "calm", "lively")
+    x = rng.uniform(-2.0, 1.0, (n, N_JOINTS)) - (group == "lively")[:, None] * 0.8
+    true_log_sigma = 0.4 * x + np.log(1.3) * (group == "lively")[:, None]
+    z = rng.standard_normal((n, h, N_JOINTS, 3))
+    m2 = (z**2).sum(-1) * np.exp(2 * true_log_sigma)[:, None]
+    observed = rng.uniform(size=(n, h, N_JOINTS)) > 0.05
+    y = np.log(m2)
+    slope = ev._fit_speed_slope(y, observed, x, group)
+    np.testing.assert_allclose(slope / 2, 0.4, atol=0.08)
+    scale = ev._worst_group_scale(y - slope[None] * x[:, None], observed, group)
+    s = scale[None] * np.exp(slope[None] / 2 * x[:, None])
+    inside = m2 / s**2 <= ev._CHI2_3_95
+    # The worst group is covered at 95 %; the other, whose sigma is 1.3 times smaller, more.
+    for g, lo, hi in (("calm", 0.97, 0.999), ("lively", 0.93, 0.97)):
+        sel = group == g
+        cov = (inside[sel] & observed[sel]).sum() / observed[sel].sum()
+        assert lo <= cov <= hi, (g, cov)
+        # ... and in the slow and fast thirds of the worst group alike
+        if g == "lively":
+            for part in (x[sel] < np.quantile(x[sel], 1 / 3), x[sel] > np.quantile(x[sel], 2 / 3)):
+                o = observed[sel] & part[:, None]
+                assert 0.92 <= (inside[sel] & o).sum() / o.sum() <= 0.98

@@ -42,6 +42,10 @@ def test_shipped_weights_load_with_their_record(pretrained: VAEPredictor) -> Non
     assert not set(rec["split"]["test"]) & set(rec["split"]["train"])
     assert not set(rec["split"]["val"]) & set(rec["split"]["train"])
     assert pretrained.calibration.scale.shape == (50, N_JOINTS)
+    # The shipped calibration is version 2: the limb scale grows with the joint's speed.
+    assert rec["calibration"]["version"] == 2
+    assert pretrained.calibration.speed_slope.shape == (50, N_JOINTS)
+    assert (pretrained.calibration.speed_slope >= 0).all() and pretrained.calibration.speed_slope.any()
     assert (pretrained.limbs.config.in_dim, pretrained.torso.config.in_dim) == (1200, 150)
     folder = Path(hri_gym.__file__).parent / "data" / "vae"
     size = sum(f.stat().st_size for f in folder.iterdir() if f.is_file())
