@@ -6,7 +6,8 @@ An experiment file holds (every field checked; an unknown or mistyped one is a c
   ``"pick_place"``), ``duration`` and ``quick_duration`` (simulated seconds), ``headline``
   (metric columns the tables show), optionally ``seeds`` (default count) and ``env_options``
   (keyword arguments of the env, e.g. ``target``);
-- ``[scenario]``: ``name`` (a scripted scenario), ``params`` / ``quick_params`` (overrides);
+- ``[scenario]``: ``name`` (a scripted scenario, or ``"recorded"``: see :data:`RECORDED`),
+  ``params`` / ``quick_params`` (overrides);
 - ``[filter]``: defaults of every condition (see :data:`CONDITION_KEYS`);
 - ``[[axis]]``: ``name`` and ``levels``; the conditions are the product of the axes' levels,
   each level a ``label`` plus condition keys, merged in axis order.
@@ -88,6 +89,11 @@ CONDITION_DEFAULTS: dict[str, Any] = {
     "zeta": False,
 }
 
+#: A scenario of recorded clips: ``params.clips`` lists them, seed ``i`` replays clip ``i mod n``
+#: (the other params go to :class:`~hri_gym.humans.recorded.RecordedHuman`).
+RECORDED = "recorded"
+RECORDED_PREFIXES = ("buetepage/", "thumm/")
+
 DEFAULT_SEEDS = 10
 DEFAULT_QUICK_SEEDS = 1
 
@@ -164,12 +170,20 @@ def _check_condition(where: str, cond: dict[str, Any]) -> None:
         raise ExperimentError(
             f"{where}: entities must be a list of names; got {cond['entities']!r}"
         )
-    if "scenario" in cond:
+    if "scenario" in cond and cond["scenario"] != RECORDED:
         from hri_gym.humans.scripted import SCENARIOS
 
         if cond["scenario"] not in SCENARIOS:
             raise ExperimentError(
-                f"{where}: unknown scenario {cond['scenario']!r}; scenarios: {', '.join(SCENARIOS)}"
+                f"{where}: unknown scenario {cond['scenario']!r}; scenarios: "
+                f"{', '.join(SCENARIOS)}, {RECORDED}"
+            )
+    if cond.get("scenario") == RECORDED:
+        clips = cond.get("params", {}).get("clips")
+        if not (isinstance(clips, list) and clips and all(isinstance(c, str) and c.startswith(RECORDED_PREFIXES) for c in clips)):
+            raise ExperimentError(
+                f"{where}: scenario {RECORDED!r} needs params.clips, a list of clip names "
+                "('buetepage/<action>/<stream>' or 'thumm/<task>/<n>'; `hri-gym data list`)"
             )
 
 
@@ -332,6 +346,11 @@ def episode_specs(
             duration = s.get("duration", exp.duration)
         policy = s.get("policy", exp.policy)
         for seed in seeds:
+            name, human_params = scenario, params
+            if scenario == RECORDED:
+                clips = params["clips"]
+                name = clips[seed % len(clips)]
+                human_params = {k: v for k, v in params.items() if k != "clips"}
             spec = {
                 "experiment": exp.name,
                 "condition": cond.label,
@@ -342,8 +361,8 @@ def episode_specs(
                 "method_options": dict(s.get("method_options", {})),
                 "agent": s.get("agent") if policy == "agent" else None,
                 "trained_with": s.get("trained_with", "none") if policy == "agent" else None,
-                "scenario": scenario,
-                "scenario_params": params,
+                "scenario": name,
+                "scenario_params": human_params,
                 "duration": float(duration),
                 "predictor": s["predictor"],
                 "k_sigma": float(s["k_sigma"]),

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.spec import (
+    RECORDED_PREFIXES,
     ExperimentError,
     episode_specs,
     experiment_names,
@@ -114,6 +115,17 @@ def _task_name(env_id: str) -> str:
     return "pick_place" if is_pick_place(env_id) else "static_target"
 
 
+def clip_available(name: str) -> bool:
+    """Whether the recorded clip ``name`` loads from the data folder here."""
+    try:
+        from hri_gym.humans.datasets import load_clip
+
+        load_clip(name)
+    except Exception:
+        return False
+    return True
+
+
 def agent_available(spec: dict[str, Any]) -> tuple[bool, str]:
     """Whether the shipped RL policy of ``spec`` is there and loads here, and why not."""
     try:
@@ -171,7 +183,12 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
     from benchmarks.episode_metrics import REGIONS, Trajectory, compute
     from hri_gym.humans.scripted import ScriptedHuman
 
-    human = ScriptedHuman(spec["scenario"], floor_z=-TABLE_HEIGHT, **spec["scenario_params"])
+    if spec["scenario"].startswith(RECORDED_PREFIXES):
+        from hri_gym.humans.recorded import RecordedHuman
+
+        human: Any = RecordedHuman(spec["scenario"], floor_z=-TABLE_HEIGHT, **spec["scenario_params"])
+    else:
+        human = ScriptedHuman(spec["scenario"], floor_z=-TABLE_HEIGHT, **spec["scenario_params"])
     d_safe = spec["d_safe"]
     entities = tuple(spec["entities"])
     env = gym.make(
@@ -588,6 +605,16 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         if not vae_ok:
             specs = [s for s in specs if not (s["method"] == "vfi" and s["predictor"] == "vae")]
         all_specs.extend(specs)
+    # Recorded clips run when the data is here (`hri-gym data download`), else are skipped.
+    clips = sorted({s["scenario"] for s in all_specs if s["scenario"].startswith(RECORDED_PREFIXES)})
+    missing_clips = [c for c in clips if not clip_available(c)]
+    if missing_clips:
+        print(
+            f"note: {len(missing_clips)} recorded clip(s) are not in the data folder "
+            f"(e.g. {missing_clips[0]}; `hri-gym data download`, or set HRI_GYM_DATA); their rows are skipped.",
+            file=sys.stderr,
+        )
+        all_specs = [s for s in all_specs if s["scenario"] not in missing_clips]
     missing_agents: dict[str, str] = {}
     for spec in all_specs:
         if spec["policy"] == "agent":
@@ -649,7 +676,8 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         elapsed=time.perf_counter() - t_start,
         quick=args.quick,
         notes=([] if vae_ok else [f"VAE rows skipped: {why}"])
-        + [f"RL rows {name} skipped: {why_not}" for name, why_not in skipped.items()],
+        + [f"RL rows {name} skipped: {why_not}" for name, why_not in skipped.items()]
+        + ([f"rows of {len(missing_clips)} recorded clip(s) skipped: no data"] if missing_clips else []),
     )
     print(text)
     failed = [r for r in ordered if r["status"] != "ok"]

@@ -46,7 +46,7 @@ levels = [
 
 def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None:
     exp = resolve("baselines")
-    assert len(exp.conditions) == 22  # 2 tasks x (5 scripted + 2 agents x 3 regimes)
+    assert len(exp.conditions) == 33  # 3 tasks x (5 scripted + 2 agents x 3 regimes)
     specs = episode_specs(exp, [0], quick=False, series_seed=0)
     envs = {s["env"] for s in specs}
     assert envs == {"hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"}
@@ -58,6 +58,11 @@ def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None
         for a in ("sac", "ppo")
         for trained, method in (("none", "none"), ("vfi", "vfi"), ("none", "vfi"))
     }
+    recorded = [s for s in episode_specs(exp, [0, 1, 5], quick=False, series_seed=0) if s["condition"].startswith("static_recorded/")]
+    assert [s["scenario"] for s in recorded[:3]] == [
+        "buetepage/shaking/pair_1_rec_0_user_1", "buetepage/waving/pair_1_rec_0_user_1", "buetepage/waving/pair_1_rec_0_user_1",
+    ]  # seed i plays clip i mod 4
+    assert recorded[0]["scenario_params"] == {"position": [1.2, 0.0]}
     pick = [s for s in specs if s["env"] == "hri_gym/PickPlace-v0"]
     assert {s["policy"] for s in pick} == {"pick_place", "agent"}
     assert {s["scenario"] for s in pick} == {"beside_path"}
@@ -72,6 +77,8 @@ def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None
         ('{ label = "x", policy = "agent", agent = "sac", trained_with = "cbf" }', "trained_with must be one of"),
         ('{ label = "x", env = "hri_gym/Nope-v0" }', "unknown env"),
         ('{ label = "x", duration = -1.0 }', "duration must be > 0"),
+        ('{ label = "x", scenario = "recorded" }', "needs params.clips"),
+        ('{ label = "x", scenario = "recorded", params = { clips = ["cmu/01"] } }', "needs params.clips"),
     ],
 )
 def test_bad_condition_keys_are_clear_errors(tmp_path: Path, level: str, message: str) -> None:
@@ -117,3 +124,28 @@ def test_missing_agent_rows_are_skipped_with_a_note(tmp_path: Path, monkeypatch,
     with (out / "episodes.csv").open() as f:
         assert [r["condition"] for r in csv.DictReader(f)] == ["none"]
     assert "RL rows static_target-ppo-vfi skipped" in (out / "summary.md").read_text()
+
+
+def test_recorded_clips_run_when_the_data_is_here_and_are_skipped_without(tmp_path: Path, monkeypatch, capsys) -> None:
+    head, _, _ = TINY.partition("[[axis]]")
+    path = tmp_path / "rec.toml"
+    path.write_text(
+        head
+        + '[[axis]]\nname = "t"\nlevels = [{ label = "rec", scenario = "recorded", '
+        'params = { clips = ["buetepage/waving/pair_1_rec_0_user_1"], position = [1.2, 0.0] } }]\n'
+        + '[[axis]]\nname = "c"\nlevels = [{ label = "none", method = "none" }, { label = "apf", method = "potential_field" }]\n'
+    )
+    out = tmp_path / "out"
+    monkeypatch.setenv("HRI_GYM_DATA", str(tmp_path / "no-data"))
+    assert suite.main([str(path), "--seeds", "1", "--out", str(out), "--workers", "1", "--no-plots"]) == 0
+    assert "recorded clip(s) are not in the data folder" in capsys.readouterr().err
+    assert "rows of 1 recorded clip(s) skipped: no data" in (out / "summary.md").read_text()
+    monkeypatch.undo()
+    if not suite.clip_available("buetepage/waving/pair_1_rec_0_user_1"):
+        pytest.skip("the Bütepage data is not here (HRI_GYM_DATA)")
+    assert suite.main([str(path), "--seeds", "1", "--out", str(out), "--workers", "1", "--no-plots"]) == 0
+    with (out / "episodes.csv").open() as f:
+        rows = {r["condition"]: r for r in csv.DictReader(f)}
+    assert set(rows) == {"rec/none", "rec/apf"}
+    assert rows["rec/none"]["scenario"] == "buetepage/waving/pair_1_rec_0_user_1"
+    assert {r["status"] for r in rows.values()} == {"ok"}
