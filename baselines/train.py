@@ -85,9 +85,22 @@ def fit_rollout(hp: dict[str, Any], steps: int, n_envs: int) -> dict[str, Any]:
 
 
 def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
-    """The checkpoint with the most steps in ``folder`` and its step count, or None."""
+    """The newest complete checkpoint in ``folder`` and its step count, or None.
+
+    A run killed while writing leaves a truncated zip (and, with a replay buffer, possibly no
+    buffer beside it): such a checkpoint is skipped for the one before it."""
+    import zipfile
+
     found = [(p, int(m.group(1))) for p in folder.glob("model_*_steps.zip") if (m := CHECKPOINT.search(p.name))]
-    return max(found, key=lambda x: x[1]) if found else None
+    for path, steps in sorted(found, key=lambda x: -x[1]):
+        try:
+            with zipfile.ZipFile(path) as z:
+                if z.testzip() is None and "data" in z.namelist():
+                    return path, steps
+        except (zipfile.BadZipFile, OSError):
+            pass
+        print(f"note: checkpoint {path.name} is incomplete; using an earlier one", file=sys.stderr)
+    return None
 
 
 class _EpisodeStats:

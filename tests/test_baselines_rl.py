@@ -78,6 +78,12 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path: Path, capsys
     assert "resuming from" in capsys.readouterr().err
     record = json.loads((out / "model.json").read_text())
     assert record["resumed_from"] == 200 and record["steps"] == 400
+    # Killed while writing a checkpoint: the truncated file is skipped for the one before it.
+    newest = train.latest_checkpoint(out / "checkpoints")
+    assert newest is not None and newest[1] == 400
+    newest[0].write_bytes(newest[0].read_bytes()[:1000])
+    older = train.latest_checkpoint(out / "checkpoints")
+    assert older is not None and older[1] < 400
     # Only the newest replay buffer is kept.
     assert len(list((out / "checkpoints").glob("model_replay_buffer_*.pkl"))) == 1
 
