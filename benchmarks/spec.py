@@ -361,6 +361,8 @@ def episode_specs(
                 "method_options": dict(s.get("method_options", {})),
                 "agent": s.get("agent") if policy == "agent" else None,
                 "trained_with": s.get("trained_with", "none") if policy == "agent" else None,
+                # A retrained policy is a new episode, not a stored result.
+                "agent_file": _agent_digest(s.get("env", exp.env), s) if policy == "agent" else None,
                 "scenario": name,
                 "scenario_params": human_params,
                 "duration": float(duration),
@@ -380,6 +382,17 @@ def episode_specs(
             spec["key"] = spec_key(spec)
             specs.append(spec)
     return specs
+
+
+def _agent_digest(env_id: str, settings: dict[str, Any]) -> str | None:
+    """SHA-256 (first 16 hex digits) of the shipped policy a condition uses, None if absent."""
+    from baselines.rl import policy_path
+
+    task = "pick_place" if "PickPlace" in env_id else "static_target"
+    path = policy_path(task, settings["agent"], settings.get("trained_with", "none"))
+    if not path.is_file():
+        return None
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
 def spec_key(spec: dict[str, Any]) -> str:

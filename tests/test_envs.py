@@ -276,3 +276,29 @@ def test_recorded_people_stand_on_the_floor_beside_the_table(clip):
     assert 0.8 < body[0, 2] - floor < 1.5  # torso height above the floor
     assert all(np.isfinite(v) for v in info["distance"].values())
     env.close()
+
+
+def test_pick_place_reward_is_progress_plus_bonuses_and_a_drop_costs():
+    env = PickPlaceEnv(human=far_person(), control_hz=500)
+    obs, info = env.reset(seed=0)
+    law = GoToTarget(eta=2.0, max_speed=0.2)
+    rewards = []
+    for _ in range(10):  # towards the cube: no pick yet, the reward is the progress alone
+        ee_before = info["ee_position"]
+        obs, reward, terminated, _, info = env.step(np.concatenate((law(obs, info), (-1.0,))))
+        target = info["target"]  # the cube: both distances to where it is now
+        progress = np.linalg.norm(target - ee_before) - np.linalg.norm(target - info["ee_position"])
+        assert reward == pytest.approx(env.progress_gain * progress, abs=1e-9)
+        assert not terminated
+        rewards.append(reward)
+    assert sum(rewards) > 0.05  # 10 per metre of approach
+    # Standing still earns nothing, so ending the episode early can never pay.
+    for _ in range(15):  # (after braking)
+        _, reward, *_ = env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+    assert abs(reward) < 1e-3
+    # Knock the cube to the floor: the episode ends and the drop costs.
+    cube = env._cube_qpos
+    env.data.qpos[cube : cube + 3] = (0.6, 0.9, -0.75)
+    _, reward, terminated, _, info = env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+    assert terminated and info["cube_dropped"]
+    assert reward < -env.drop_penalty + 1.0

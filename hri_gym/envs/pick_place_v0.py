@@ -86,7 +86,11 @@ class PickPlaceEnv(HRIEnv):
     The current target is the cube while it is not being carried and the destination point
     while it is.
 
-    **Reward**: ``-||target - end-effector||`` + 5 per pick + 10 per place.
+    **Reward**: ``progress_gain`` (10 per metre) times the step's progress of the end-effector
+    towards the current target (``||target - ee_before|| - ||target - ee_after||``, both to the
+    target at the step's end), + 5 per pick, + 10 per place, - ``drop_penalty`` (10) when the
+    cube falls. The shaping is a difference of distances, so ending an episode early (by
+    dropping the cube) never pays.
 
     **Info**: as in :class:`StaticTargetEnv`, plus ``picks``, ``places``, ``holding``,
     ``carrying``, ``cube_position``, ``destination`` and ``cube_dropped``.
@@ -106,6 +110,10 @@ class PickPlaceEnv(HRIEnv):
     #: The gripper starts this far back from the cube along its approach direction, ready to
     #: grasp (not over the middle of the path, where the scenarios put the person).
     start_back = 0.1
+    #: Reward per metre of progress towards the current target.
+    progress_gain = 10.0
+    #: Reward lost when the cube falls (the episode ends).
+    drop_penalty = 10.0
 
     def __init__(
         self, pick: npt.ArrayLike | None = None, place: npt.ArrayLike | None = None, **kwargs: Any
@@ -166,6 +174,8 @@ class PickPlaceEnv(HRIEnv):
         d.qpos[self._cube_qpos + 3 : self._cube_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
         d.qpos[self._finger_qpos] = FINGER_OPEN
         d.ctrl[self._gripper_act] = FINGER_OPEN
+        mujoco.mj_kinematics(self.model, d)
+        self._ee_before = d.site_xpos[self._ee_site].copy()
 
     def _cube_touches(self) -> tuple[set[int], np.ndarray]:
         d = self.data
@@ -207,7 +217,15 @@ class PickPlaceEnv(HRIEnv):
             self._carrying = False  # put back where it came from
         self._dropped = self._floor in touching or cube[2] < 0.1
         target = self.current_target()
-        reward -= float(np.linalg.norm(target - self.data.site_xpos[self._ee_site]))
+        # Progress towards the current target, both distances to the same (possibly just
+        # switched) target: a potential-based shaping, so a drop that ends the episode early
+        # gains nothing (a per-step cost would reward ending it), and the drop itself costs.
+        ee = self.data.site_xpos[self._ee_site]
+        before = float(np.linalg.norm(target - self._ee_before))
+        reward += self.progress_gain * (before - float(np.linalg.norm(target - ee)))
+        self._ee_before = ee.copy()
+        if self._dropped:
+            reward -= self.drop_penalty
         self.data.mocap_pos[self.model.body("target").mocapid[0]] = target
         info = {
             "picks": self.picks,
