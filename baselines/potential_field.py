@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-from baselines.reactive import ReactiveController, dls_inverse
+from baselines.reactive import ReactiveController, ReactiveFilter, dls_inverse
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
-from hri_gym.safety.wrapper import ActionFilterWrapper
 
 
 @dataclass(frozen=True)
@@ -92,7 +88,7 @@ class PotentialFieldController(ReactiveController):
         return qd
 
 
-class PotentialField(ActionFilterWrapper):
+class PotentialField(ReactiveFilter):
     """Wraps an hri-gym env so that every control tick adds the potential field's repulsion to
     the policy's command (same interface and ``info["safety_filter"]`` as
     :class:`~hri_gym.safety.SafetyFilter`; ``stopped`` only for bad input).
@@ -104,17 +100,8 @@ class PotentialField(ActionFilterWrapper):
         **options: fields of :class:`PotentialFieldConfig`.
     """
 
-    def __init__(
-        self, env: gym.Env, d_safe: Mapping[str, float] | None = None,
-        entities: tuple[str, ...] = ("ee",), **options: Any,
-    ) -> None:
-        base: Any = env.unwrapped
-        if not hasattr(base, "robot"):
-            raise ValueError(f"PotentialField wraps hri_gym environments; got {type(base).__name__}")
-        ds = {**base.d_safe, **(d_safe or {})}
-        self.config = PotentialFieldConfig(**options)
-        controller = PotentialFieldController(base.robot, ds, tuple(entities), base.control_dt, self.config)
-        super().__init__(env, controller)
+    controller_class = PotentialFieldController
+    config_class = PotentialFieldConfig
 
 
 __all__ = ["PotentialField", "PotentialFieldConfig", "PotentialFieldController", "repulsion"]

@@ -3,39 +3,37 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, ClassVar
 
+import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
 from hri_gym.geometry import CriticalPoints, SkeletonObstacle
-from hri_gym.humans.skeleton import JOINT_NAMES, REGIONS, HumanPose
+from hri_gym.humans.skeleton import REGIONS, HumanPose
 from hri_gym.metrics import check_d_safe, check_entities
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointAccelerationLimit, JointBounds, JointVelocityLimit
 from hri_gym.safety.filter import (
-    CAMERA_COVERED,
     FILTER_ERROR,
-    HUMAN_IMPLAUSIBLE,
-    HUMAN_JOINTS_MISSING,
-    HUMAN_STALE,
-    NO_HUMAN_DATA,
     NOMINAL_NOT_FINITE,
     ROBOT_STATE_NOT_FINITE,
     TickReport,
 )
+from hri_gym.safety.frames import HUMAN_JOINTS_MISSING, HUMAN_STALE, NO_HUMAN_DATA, FrameGate
 from hri_gym.safety.qp import stop_command
+from hri_gym.safety.wrapper import ActionFilterWrapper
 
 N_ARM = 7
 
 
 class HumanGate:
-    """Accepts camera frames the way the VFI filter does (thesis 3.5) and keeps the person as
-    a :class:`~hri_gym.geometry.SkeletonObstacle` of the current pose.
-
-    A covered camera, a lost joint, a frame older than ``max_frame_age`` (s) or a jump of more
-    than ``max_jump`` (m, mean over joints) leaves a reason in :meth:`reason`: the controller
-    must stop. After ``max_rejected_frames`` jumps in a row the next frame starts a new track.
+    """The person as the baselines see them: camera frames checked by
+    :class:`~hri_gym.safety.frames.FrameGate` (as the VFI filter checks them), the last
+    trusted one kept as a :class:`~hri_gym.geometry.SkeletonObstacle` of the current pose, and
+    a reason to stop (:meth:`reason`) while the frames cannot be trusted or have gone stale
+    (older than ``max_frame_age`` s).
     """
 
     def __init__(
@@ -44,39 +42,32 @@ class HumanGate:
     ) -> None:
         self.d_safe_region = np.asarray(d_safe_region, dtype=float)
         self.max_frame_age = float(max_frame_age)
-        self.max_jump = float(max_jump)
-        self.max_rejected_frames = int(max_rejected_frames)
+        self.frames = FrameGate(max_jump, max_rejected_frames)
         self.reset()
+
+    @property
+    def max_jump(self) -> float:
+        return self.frames.max_jump
+
+    @max_jump.setter
+    def max_jump(self, value: float) -> None:
+        self.frames.max_jump = float(value)
 
     def reset(self) -> None:
         self.obstacle: SkeletonObstacle | None = None
-        self._frame_time: float | None = None
-        self._accepted: HumanPose | None = None
-        self._accepted_time = -math.inf
-        self._rejected = 0
+        self.frames.reset()
         self._problem = NO_HUMAN_DATA
 
     def see(self, frame: HumanPose | None) -> None:
         """Take in a camera frame once (frames repeat between captures)."""
-        if frame is None or frame.time == self._frame_time:
+        verdict = self.frames.check(frame)
+        if verdict is None:
             return
-        self._frame_time = frame.time
-        if frame.camera_covered:
-            self._problem = CAMERA_COVERED
+        if verdict:
+            self._problem = verdict
             return
-        if not frame.valid.all():
-            lost = [JOINT_NAMES[j] for j in np.flatnonzero(~frame.valid)]
-            self._problem = f"{HUMAN_JOINTS_MISSING}: {', '.join(lost)}"
-            return
-        if self._accepted is not None:
-            jump = float(np.linalg.norm(frame.positions - self._accepted.positions, axis=1).mean())
-            if jump > self.max_jump:
-                self._rejected += 1
-                if self._rejected <= self.max_rejected_frames:
-                    self._problem = f"{HUMAN_IMPLAUSIBLE}: joints moved {jump:.2f} m on average in one frame"
-                    return
-        self._rejected = 0
-        self._accepted, self._accepted_time = frame, frame.time
+        assert frame is not None
+        self.frames.accept(frame)
         self.obstacle = SkeletonObstacle(frame.positions, d_safe_region=self.d_safe_region)
         self._problem = ""
 
@@ -84,8 +75,9 @@ class HumanGate:
         """Why the person cannot be trusted at ``time`` ("" when they can)."""
         if self._problem:
             return self._problem
-        if time - self._accepted_time > self.max_frame_age:
-            return f"{HUMAN_STALE}: last frame {time - self._accepted_time:.3f} s old"
+        age = time - self.frames.accepted_time
+        if age > self.max_frame_age:
+            return f"{HUMAN_STALE}: last frame {age:.3f} s old"
         return ""
 
 
@@ -197,3 +189,32 @@ def dls_inverse(jacobian: np.ndarray, velocity: np.ndarray, damping: float = 0.0
     """Joint velocity ``J^T (J J^T + damping^2 I)^-1 v`` for a ``(3, 7)`` Jacobian (rad/s)."""
     a = jacobian @ jacobian.T + damping**2 * np.eye(3)
     return jacobian.T @ np.linalg.solve(a, velocity)
+
+
+class ReactiveFilter(ActionFilterWrapper):
+    """Base of the baselines' wrappers: builds ``controller_class`` with a ``config_class``
+    made from the keyword options, for the env's robot, safe distances and control period.
+
+    Args:
+        env: the environment (any wrapper of an hri-gym env).
+        d_safe: safe distance per region (m); default the env's own.
+        entities: robot points watched (default the end-effector).
+        **options: fields of ``config_class``.
+    """
+
+    controller_class: ClassVar[Callable[..., ReactiveController]]
+    config_class: ClassVar[type]
+
+    def __init__(
+        self, env: gym.Env, d_safe: Mapping[str, float] | None = None,
+        entities: tuple[str, ...] = ("ee",), **options: Any,
+    ) -> None:
+        base: Any = env.unwrapped
+        if not hasattr(base, "robot"):
+            raise ValueError(f"{type(self).__name__} wraps hri_gym environments; got {type(base).__name__}")
+        self.config = self.config_class(**options)
+        controller = self.controller_class(
+            base.robot, {**base.d_safe, **(d_safe or {})}, tuple(entities), base.control_dt,
+            config=self.config,
+        )
+        super().__init__(env, controller)

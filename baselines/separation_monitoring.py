@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-from baselines.reactive import ReactiveController
+from baselines.reactive import ReactiveController, ReactiveFilter
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
-from hri_gym.safety.wrapper import ActionFilterWrapper
 
 #: ``TickReport.reason`` while the monitor holds the robot in a protective stop.
 PROTECTIVE_STOP = "protective_stop"
@@ -115,7 +111,7 @@ class SeparationMonitor(ReactiveController):
         return self.speed_scale * nominal
 
 
-class SpeedSeparationMonitoring(ActionFilterWrapper):
+class SpeedSeparationMonitoring(ReactiveFilter):
     """Wraps an hri-gym env with a speed and separation monitor that runs every control tick
     (same interface and ``info["safety_filter"]`` as :class:`~hri_gym.safety.SafetyFilter`;
     its protective stops are reported as stops with reason ``"protective_stop"``).
@@ -127,14 +123,5 @@ class SpeedSeparationMonitoring(ActionFilterWrapper):
         **options: fields of :class:`SeparationConfig`.
     """
 
-    def __init__(
-        self, env: gym.Env, d_safe: Mapping[str, float] | None = None,
-        entities: tuple[str, ...] = ("ee",), **options: Any,
-    ) -> None:
-        base: Any = env.unwrapped
-        if not hasattr(base, "robot"):
-            raise ValueError(f"SpeedSeparationMonitoring wraps hri_gym environments; got {type(base).__name__}")
-        ds = {**base.d_safe, **(d_safe or {})}
-        self.config = SeparationConfig(**options)
-        controller = SeparationMonitor(base.robot, ds, tuple(entities), base.control_dt, self.config)
-        super().__init__(env, controller)
+    controller_class = SeparationMonitor
+    config_class = SeparationConfig

@@ -11,7 +11,7 @@ import numpy as np
 
 from hri_gym.geometry import SkeletonObstacle
 from hri_gym.humans.prediction import PoseHistory, Predictor
-from hri_gym.humans.skeleton import JOINT_NAMES, REGIONS, HumanPose
+from hri_gym.humans.skeleton import REGIONS, HumanPose
 from hri_gym.metrics import check_d_safe, check_entities
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import (
@@ -22,6 +22,14 @@ from hri_gym.safety.constraints import (
     JointRangeLimit,
     JointVelocityLimit,
 )
+from hri_gym.safety.frames import (  # noqa: F401  (reasons re-exported for callers)
+    CAMERA_COVERED,
+    HUMAN_IMPLAUSIBLE,
+    HUMAN_JOINTS_MISSING,
+    HUMAN_STALE,
+    NO_HUMAN_DATA,
+    FrameGate,
+)
 from hri_gym.safety.qp import FilterProblem, QPSolution, QPSolver, stop_command
 
 if TYPE_CHECKING:
@@ -31,12 +39,8 @@ N_ARM = 7
 #: How far past a range limit (rad) a joint may be before the filter stops the robot.
 RANGE_TOLERANCE = 1e-3
 
-# Why the filter stopped the robot (``TickReport.reason``).
-CAMERA_COVERED = "camera_covered"
-NO_HUMAN_DATA = "no_human_data"
-HUMAN_JOINTS_MISSING = "human_joints_missing"
-HUMAN_STALE = "human_stale"
-HUMAN_IMPLAUSIBLE = "human_implausible"
+# Why the filter stopped the robot (``TickReport.reason``); those about the camera frames come
+# from hri_gym.safety.frames.
 PREDICTOR_FAILED = "predictor_failed"
 PREDICTION_STALE = "prediction_stale"
 ROBOT_STATE_NOT_FINITE = "robot_state_not_finite"
@@ -175,6 +179,7 @@ class VFIFilter:
         )
         self.floor_constraint = FloorConstraint(cfg.floor_height, cfg.floor_gain)
         self.solver = QPSolver()
+        self.gate = FrameGate(cfg.max_jump, cfg.max_rejected_frames)
         self.history = PoseHistory(predictor.history_length) if predictor is not None else None
         self._eye = np.eye(N_ARM)
         n_e = len(cfg.entities)
@@ -191,10 +196,9 @@ class VFIFilter:
         self.report = TickReport()
         self._last_tick_time = -math.inf
         self.obstacle: SkeletonObstacle | None = None
-        self._frame_time: float | None = None  # capture time of the last frame looked at
+        self.gate.reset()
         self._accepted: HumanPose | None = None
         self._accepted_time = -math.inf
-        self._rejected = 0
         self._human_problem = NO_HUMAN_DATA
         self._prediction_made_at = -math.inf
         self._prediction_horizon = math.inf
@@ -205,31 +209,18 @@ class VFIFilter:
 
     def _see(self, frame: HumanPose | None) -> None:
         """Take in a camera frame once (frames repeat between captures)."""
-        if frame is None or frame.time == self._frame_time:
+        verdict = self.gate.check(frame)
+        if verdict is None:
             return
-        self._frame_time = frame.time
-        if frame.camera_covered:
-            self._human_problem = CAMERA_COVERED
+        if verdict:
+            self._human_problem = verdict
             return
-        if not frame.valid.all():
-            lost = [JOINT_NAMES[j] for j in np.flatnonzero(~frame.valid)]
-            self._human_problem = f"{HUMAN_JOINTS_MISSING}: {', '.join(lost)}"
-            return
-        positions = frame.positions
-        if self._accepted is not None:
-            jump = float(np.linalg.norm(positions - self._accepted.positions, axis=1).mean())
-            if jump > self.config.max_jump:
-                self._rejected += 1
-                if self._rejected <= self.config.max_rejected_frames:
-                    self._human_problem = (
-                        f"{HUMAN_IMPLAUSIBLE}: joints moved {jump:.2f} m on average in one frame"
-                    )
-                    return
-                # Too many in a row: a new track, not a glitch (no velocity across the jump).
-                self._accepted = None
-                if self.history is not None:
-                    self.history.reset()
-        self._rejected = 0
+        assert frame is not None
+        if self.gate.new_track:  # no velocity, no history across the jump
+            self._accepted = None
+            if self.history is not None:
+                self.history.reset()
+        self.gate.accept(frame)
         self._accept(frame)
 
     def _accept(self, frame: HumanPose) -> None:
