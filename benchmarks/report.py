@@ -136,6 +136,13 @@ def table(summary: list[dict[str, Any]], columns: Sequence[str], markdown: bool)
     return "\n".join(lines)
 
 
+def _durations(rows: Sequence[dict[str, Any]]) -> str:
+    found = sorted({float(r["duration"]) for r in rows})
+    if len(found) == 1:
+        return f"{found[0]:g} s"
+    return f"{found[0]:g}-{found[-1]:g} s (by condition)"
+
+
 def machine() -> str:
     return f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {platform.platform()}"
 
@@ -198,7 +205,7 @@ def write_all(
             f"## {exp.name}: {exp.title}",
             "",
             f"Seeds: {seeds[0]}..{seeds[-1]} ({len(seeds)}); "
-            f"simulated {erows[0]['duration']} s per episode. {exp.note}",
+            f"simulated {_durations(erows)} per episode. {exp.note}",
             "",
             table(summary, head, markdown=True),
             "",
