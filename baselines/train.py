@@ -205,6 +205,8 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
         buffer = out / "checkpoints" / f"model_replay_buffer_{ckpt[1]}_steps.pkl"
         if args.algo == "sac" and buffer.is_file():
             model.load_replay_buffer(buffer)
+        elif args.algo == "sac":
+            print(f"note: no replay buffer beside {ckpt[0].name}; SAC continues with an empty one", file=sys.stderr)
         print(f"resuming from {ckpt[0]} ({ckpt[1]} of {steps} steps)", file=sys.stderr)
     else:
         hp = fit_rollout(hyperparameters(args.algo, steps), steps, args.n_envs)
