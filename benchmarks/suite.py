@@ -623,8 +623,14 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
                 ok, why_not = agent_available(spec)
                 missing_agents[name] = "" if ok else why_not
     skipped = {k: v for k, v in missing_agents.items() if v}
-    for name, why_not in skipped.items():
-        print(f"note: RL policy {name} is not available ({why_not}); its rows are skipped.", file=sys.stderr)
+    if skipped and len(set(skipped.values())) == 1 and len(skipped) > 1:
+        print(
+            f"note: the {len(skipped)} RL policies' rows are skipped ({next(iter(skipped.values()))}).",
+            file=sys.stderr,
+        )
+    else:
+        for name, why_not in skipped.items():
+            print(f"note: RL policy {name} is not available ({why_not}); its rows are skipped.", file=sys.stderr)
     if skipped:
         all_specs = [
             s for s in all_specs
