@@ -45,14 +45,6 @@ class HumanGate:
         self.frames = FrameGate(max_jump, max_rejected_frames)
         self.reset()
 
-    @property
-    def max_jump(self) -> float:
-        return self.frames.max_jump
-
-    @max_jump.setter
-    def max_jump(self, value: float) -> None:
-        self.frames.max_jump = float(value)
-
     def reset(self) -> None:
         self.obstacle: SkeletonObstacle | None = None
         self.frames.reset()
@@ -112,7 +104,6 @@ class ReactiveController:
         n_e = len(self.entities)
         self.positions = np.zeros((n_e, 3))
         self.jacobians = np.zeros((n_e, 3, N_ARM))
-        self._last_tick_time = -math.inf
         self.reset()
 
     def reset(self) -> None:

@@ -97,6 +97,14 @@ def make_env(task: str, regime: str, seed: int | None = None, **env_options: Any
     return env
 
 
+def task_of(env_id: str) -> str:
+    """The task name (see :data:`TASKS`) of a registered env id."""
+    for task, registered in TASKS.items():
+        if registered == env_id:
+            return task
+    raise AgentError(f"no RL task runs in {env_id!r}; tasks: {', '.join(f'{t} ({i})' for t, i in TASKS.items())}")
+
+
 def policy_path(task: str, algo: str, regime: str, folder: Path | None = None) -> Path:
     """The shipped policy file of ``(task, algo, regime)`` (in :data:`POLICY_DIR` by default)."""
     _choose("task", task, list(TASKS))

@@ -386,10 +386,9 @@ def episode_specs(
 
 def _agent_digest(env_id: str, settings: dict[str, Any]) -> str | None:
     """SHA-256 (first 16 hex digits) of the shipped policy a condition uses, None if absent."""
-    from baselines.rl import policy_path
+    from baselines.rl import policy_path, task_of
 
-    task = "pick_place" if "PickPlace" in env_id else "static_target"
-    path = policy_path(task, settings["agent"], settings.get("trained_with", "none"))
+    path = policy_path(task_of(env_id), settings["agent"], settings.get("trained_with", "none"))
     if not path.is_file():
         return None
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]

@@ -111,8 +111,11 @@ def is_pick_place(env_id: str) -> bool:
     return "PickPlace" in env_id
 
 
-def _task_name(env_id: str) -> str:
-    return "pick_place" if is_pick_place(env_id) else "static_target"
+def _agent_name(spec: dict[str, Any]) -> str:
+    """``<task>-<agent>-<trained_with>``: the shipped policy file's stem."""
+    from baselines.rl import policy_path, task_of
+
+    return policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"]).stem
 
 
 def clip_available(name: str) -> bool:
@@ -129,10 +132,10 @@ def clip_available(name: str) -> bool:
 def agent_available(spec: dict[str, Any]) -> tuple[bool, str]:
     """Whether the shipped RL policy of ``spec`` is there and loads here, and why not."""
     try:
-        from baselines.rl import algorithm_class, policy_path
+        from baselines.rl import algorithm_class, policy_path, task_of
 
         algorithm_class(spec["agent"])
-        path = policy_path(_task_name(spec["env"]), spec["agent"], spec["trained_with"])
+        path = policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"])
     except Exception as err:
         return False, f"{type(err).__name__}: {err}"
     if not path.is_file():
@@ -147,9 +150,9 @@ def _make_policy(spec: dict[str, Any], env: Any) -> Any:
         return GoToTarget()
     if spec["policy"] == "pick_place":
         return PickPlaceSequencer()
-    from baselines.rl import load_shipped
+    from baselines.rl import load_shipped, task_of
 
-    return load_shipped(_task_name(spec["env"]), spec["agent"], spec["trained_with"], env=env)
+    return load_shipped(task_of(spec["env"]), spec["agent"], spec["trained_with"], env=env)
 
 
 # -- one episode --------------------------------------------------------------------------------
@@ -618,7 +621,7 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
     missing_agents: dict[str, str] = {}
     for spec in all_specs:
         if spec["policy"] == "agent":
-            name = f"{_task_name(spec['env'])}-{spec['agent']}-{spec['trained_with']}"
+            name = _agent_name(spec)
             if name not in missing_agents:
                 ok, why_not = agent_available(spec)
                 missing_agents[name] = "" if ok else why_not
@@ -634,7 +637,7 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
     if skipped:
         all_specs = [
             s for s in all_specs
-            if not (s["policy"] == "agent" and f"{_task_name(s['env'])}-{s['agent']}-{s['trained_with']}" in skipped)
+            if not (s["policy"] == "agent" and _agent_name(s) in skipped)
         ]
     results: dict[str, dict[str, Any]] = {}
     todo = []

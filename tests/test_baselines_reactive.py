@@ -143,7 +143,7 @@ def test_protective_distance_and_allowed_speed_are_inverse() -> None:
 def test_separation_monitor_slows_then_stops_and_resumes_with_hysteresis() -> None:
     cfg = SeparationConfig()
     ctl = SeparationMonitor(ROBOT, HEAD_ONLY, dt=1.0, config=cfg)
-    ctl.gate.max_jump = 10.0  # the person teleports between the test's distances
+    ctl.gate.frames.max_jump = 10.0  # the person teleports between the test's distances
     v_nom = np.array([0.3, 0.0, 0.0])
     nominal = joint_velocity_for(v_nom)
     stop_at = cfg.protective_distance(0.0)
