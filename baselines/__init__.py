@@ -8,18 +8,17 @@ from baselines.potential_field import (
     PotentialFieldController,
     repulsion,
 )
-from baselines.reactive import HumanGate, ReactiveController
+from baselines.reactive import ReactiveController
 from baselines.separation_monitoring import (
-    PROTECTIVE_STOP,
     SeparationConfig,
     SeparationMonitor,
     SpeedSeparationMonitoring,
 )
+from hri_gym.safety.reasons import PROTECTIVE_STOP
 
 __all__ = [
     "METHODS",
     "PROTECTIVE_STOP",
-    "HumanGate",
     "NoFilter",
     "PassThrough",
     "PotentialField",

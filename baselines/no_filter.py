@@ -7,8 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from hri_gym.humans.skeleton import REGIONS
-from hri_gym.safety.filter import TickReport
+from hri_gym.safety.tick import TickReport
 from hri_gym.safety.wrapper import ActionFilterWrapper
 
 
@@ -19,13 +18,10 @@ class PassThrough:
         self.report = TickReport()
 
     def reset(self) -> None:
-        self.report = TickReport()
+        self.report.clear()
 
     def __call__(self, tick: Any) -> np.ndarray:
         return np.asarray(tick.qd_nominal, dtype=float)
-
-    def summary(self) -> dict[str, Any]:
-        return {"status": "ok", "reason": "", "margin": dict.fromkeys(REGIONS, float("nan")), "solve_time": 0.0}
 
 
 class NoFilter(ActionFilterWrapper):

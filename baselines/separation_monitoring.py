@@ -11,9 +11,7 @@ from baselines.reactive import ReactiveController, ReactiveFilter
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
-
-#: ``TickReport.reason`` while the monitor holds the robot in a protective stop.
-PROTECTIVE_STOP = "protective_stop"
+from hri_gym.safety.reasons import PROTECTIVE_STOP
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -15,47 +15,15 @@ import numpy.typing as npt
 from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
 from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.registry import make_human
-from hri_gym.humans.skeleton import N_JOINTS, HumanPose
+from hri_gym.humans.skeleton import N_JOINTS
 from hri_gym.humans.source import HumanSource
 from hri_gym.metrics import ENTITY_NAMES, SafetyMetrics, check_d_safe
 from hri_gym.robot.model import RobotLimits, RobotModel
+from hri_gym.safety.tick import ActionFilter, ControlTick
 
 ACTION_MODES = ("ee_velocity", "joint_velocity")
 CAMERAS = ("overview", "side", "top")
 N_ARM = 7
-
-
-class ControlTick:
-    """What an action filter sees at one control tick (one object, refreshed every tick).
-
-    Attributes:
-        time: simulation time in seconds.
-        dt: control period in seconds.
-        q: ``(7,)`` joint positions (rad).
-        qd: ``(7,)`` measured joint velocities (rad/s).
-        qd_nominal: ``(7,)`` the policy's joint velocity for this tick (rad/s), before limits.
-        v_nominal: ``(3,)`` the policy's end-effector velocity (m/s), or None in joint mode.
-        qd_previous: ``(7,)`` the joint velocity commanded at the previous tick (rad/s).
-        human: the latest camera frame of the person (never the true pose).
-    """
-
-    __slots__ = ("dt", "human", "q", "qd", "qd_nominal", "qd_previous", "time", "v_nominal")
-
-    def __init__(self, dt: float) -> None:
-        self.dt = dt
-        self.time = 0.0
-        self.q = np.zeros(N_ARM)
-        self.qd = np.zeros(N_ARM)
-        self.qd_nominal = np.zeros(N_ARM)
-        self.qd_previous = np.zeros(N_ARM)
-        self.v_nominal: np.ndarray | None = None
-        self.human: HumanPose | None = None
-
-
-class ActionFilter(Protocol):
-    """Called at every control tick with the nominal command; returns the joint velocity to send."""
-
-    def __call__(self, tick: ControlTick) -> np.ndarray: ...
 
 
 def _finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:

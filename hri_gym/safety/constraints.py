@@ -1,14 +1,26 @@
-"""Safety constraints, each a small class contributing rows ``G qd <= h`` or joint bounds."""
+"""Safety constraints, each a small class behind one method, ``compute(state)``.
+
+The robot's own limits answer :class:`JointBounds` (they are the QP's box, and stay hard in
+every mode); the distance constraints answer :class:`Rows` ``G qd <= h`` (they may be relaxed
+when the problem has no solution). ``state`` is the guard's
+:class:`~hri_gym.safety.guard.TickState`: ``q``, ``qd_previous``, the entities' ``positions``
+and ``jacobians`` and the person's ``critical`` places.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from hri_gym.geometry import PLANE, CriticalPoints
+from hri_gym.humans.skeleton import REGIONS
 from hri_gym.robot.model import RobotLimits
+
+if TYPE_CHECKING:
+    from hri_gym.safety.guard import TickState
 
 
 @dataclass(frozen=True)
@@ -36,6 +48,9 @@ class JointVelocityLimit:
     def compute_bounds(self) -> JointBounds:
         return self.bounds
 
+    def compute(self, state: TickState) -> JointBounds:
+        return self.bounds
+
 
 class JointRangeLimit:
     """Thesis 5.3.1.2 (eq. 5.33): ``eta (q_min - q) <= qd <= eta (q_max - q)``.
@@ -55,6 +70,9 @@ class JointRangeLimit:
     def compute_bounds(self, q: np.ndarray) -> JointBounds:
         return JointBounds(self.gain * (self.q_min - q), self.gain * (self.q_max - q))
 
+    def compute(self, state: TickState) -> JointBounds:
+        return self.compute_bounds(state.q)
+
 
 class JointAccelerationLimit:
     """The rate of change of the command per tick: ``|qd - qd_previous| <= qdd_max dt``.
@@ -68,14 +86,36 @@ class JointAccelerationLimit:
     def compute_bounds(self, qd_previous: np.ndarray) -> JointBounds:
         return JointBounds(qd_previous - self.step, qd_previous + self.step)
 
+    def compute(self, state: TickState) -> JointBounds:
+        return self.compute_bounds(state.qd_previous)
+
 
 @dataclass(frozen=True)
 class Rows:
-    """Inequality rows ``G qd <= h``: ``G`` ``(k, 7)``, ``h`` ``(k,)``, and their names."""
+    """Inequality rows ``G qd <= h`` of one constraint.
+
+    Attributes:
+        G: ``(k, 7)``; h: ``(k,)``.
+        names: ``(k,)`` what each row is: ``"human:<entity>:<region>"``, ``"floor:<entity>"``.
+        scale: ``(k,)`` > 0: ``row / scale`` is in m/s (how fast the entity approaches the
+            zone's boundary, against how fast it may), the unit the relaxed problem's slacks
+            are measured in.
+        pose: ``(k,)`` the person's pose the row comes from (0 the current one, ``i`` the
+            ``i``-th predicted frame; -1 for rows not about the person).
+    """
 
     G: np.ndarray
     h: np.ndarray
     names: tuple[str, ...]
+    scale: np.ndarray
+    pose: np.ndarray
+
+    def __post_init__(self) -> None:
+        k = self.h.shape[0]
+        if self.G.ndim != 2 or self.G.shape[0] != k or len(self.names) != k:
+            raise ValueError(f"Rows: G {self.G.shape}, h {self.h.shape} and {len(self.names)} names disagree")
+        if self.scale.shape != (k,) or self.pose.shape != (k,):
+            raise ValueError(f"Rows: scale {self.scale.shape} and pose {self.pose.shape} must be ({k},)")
 
 
 class HumanDistanceConstraint:
@@ -99,6 +139,9 @@ class HumanDistanceConstraint:
         use_zeta: include the person's velocity.
     """
 
+    #: Smallest distance (m) used to scale a squared-distance row to m/s.
+    MIN_SCALE_DISTANCE = 1e-3
+
     def __init__(
         self, eta_d: float = 1.0, regions: npt.ArrayLike = (True, True, True),
         one_jacobian: bool = False, use_zeta: bool = False,
@@ -113,6 +156,7 @@ class HumanDistanceConstraint:
         self.use_zeta = bool(use_zeta)
         self._active = np.flatnonzero(self.regions)
         self._region_rows: np.ndarray | None = None
+        self._names: dict[tuple[str, ...], np.ndarray] = {}
 
     def n_rows(self, n_entities: int) -> int:
         return n_entities if self.one_jacobian else n_entities * int(self.regions.sum())
@@ -148,6 +192,24 @@ class HumanDistanceConstraint:
             h = h - (grad * vel).sum(axis=-1)  # dD/dt = -grad . v_closest
         return g, h.reshape(-1), region
 
+    def compute(self, state: TickState) -> Rows:
+        """The rows for the guard's state, named, scaled to m/s and with their pose."""
+        critical, entities = state.critical, state.entities
+        g, h, region = self.compute_rows(critical, state.jacobians)
+        entity = np.repeat(np.arange(len(entities)), g.shape[0] // len(entities))
+        d = critical.distance[entity, region]
+        plane = critical.case[entity, region] == PLANE
+        scale = np.where(plane, 1.0, 2.0 * np.maximum(d, self.MIN_SCALE_DISTANCE))
+        names = self._name_table(entities)[entity, region]
+        return Rows(g, h, tuple(names.tolist()), scale, critical.pose[entity, region].astype(int))
+
+    def _name_table(self, entities: tuple[str, ...]) -> np.ndarray:
+        table = self._names.get(entities)
+        if table is None:
+            table = np.array([[f"human:{e}:{r}" for r in REGIONS] for e in entities], dtype=object)
+            self._names[entities] = table
+        return table
+
     def _tiled(self, n_entities: int) -> np.ndarray:
         if self._region_rows is None or self._region_rows.shape[0] != n_entities * self._active.size:
             self._region_rows = np.tile(self._active, n_entities)
@@ -166,7 +228,16 @@ class FloorConstraint:
     def __init__(self, height: float = 0.02, eta: float = 1.0) -> None:
         self.height = float(height)
         self.eta = float(eta)
+        self._names: dict[tuple[str, ...], tuple[str, ...]] = {}
 
     def compute_rows(self, positions: np.ndarray, jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rows for entity positions ``(E, 3)`` and translation Jacobians ``(E, 3, 7)``."""
         return -jacobians[:, 2, :], self.eta * (positions[:, 2] - self.height)
+
+    def compute(self, state: TickState) -> Rows:
+        g, h = self.compute_rows(state.positions, state.jacobians)
+        names = self._names.get(state.entities)
+        if names is None:
+            names = self._names[state.entities] = tuple(f"floor:{e}" for e in state.entities)
+        n = len(names)
+        return Rows(g, h, names, np.ones(n), np.full(n, -1))

@@ -7,13 +7,7 @@ import math
 import numpy as np
 
 from hri_gym.humans.skeleton import JOINT_NAMES, HumanPose
-
-# Why a frame cannot be trusted (the start of ``TickReport.reason``).
-CAMERA_COVERED = "camera_covered"
-NO_HUMAN_DATA = "no_human_data"
-HUMAN_JOINTS_MISSING = "human_joints_missing"
-HUMAN_STALE = "human_stale"
-HUMAN_IMPLAUSIBLE = "human_implausible"
+from hri_gym.safety.reasons import CAMERA_COVERED, HUMAN_IMPLAUSIBLE, HUMAN_JOINTS_MISSING
 
 
 class FrameGate:

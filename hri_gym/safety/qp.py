@@ -1,24 +1,46 @@
-"""The filter's quadratic program: its data, a reusable piqp solver, and the typed solution."""
+"""The filter's quadratic program: its data, two interchangeable solvers, the typed solution.
+
+Backends (``QPSolver(backend=...)``): ``"piqp"`` (interior point, one dense solver reused
+across ticks with ``update()``) and ``"daqp"`` (dual active set, exact on small dense
+problems). Both report the same way: :attr:`QPSolution.status` is one of ``"solved"``,
+``"infeasible"``, ``"max_iter"`` or ``"failed"``, the backend's own status in ``raw_status``.
+"""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
+
+#: The QP backends :class:`QPSolver` can use.
+BACKENDS = ("piqp", "daqp")
+
+SOLVED = "solved"
+INFEASIBLE = "infeasible"
+MAX_ITER = "max_iter"
+FAILED = "failed"
 
 
 @dataclass(frozen=True)
 class FilterProblem:
-    """``min 1/2 x^T P x + c^T x`` s.t. ``G x <= h``, ``lower <= x <= upper`` (x = qd, rad/s).
+    """The QP of one control tick (thesis eq. 5.13), with x = qd (rad/s)::
+
+        minimise    1/2 x^T P x + c^T x
+        subject to  G x <= h                 (VFI rows: person and floor)
+                    lower <= x <= upper      (velocity, acceleration and range limits)
 
     Attributes:
         P: ``(n, n)`` positive definite cost matrix.
         c: ``(n,)`` cost vector.
-        G: ``(m, n)`` inequality rows (VFI rows; the joint limits are the box).
+        G: ``(m, n)`` inequality rows.
         h: ``(m,)``.
-        lower, upper: ``(n,)`` joint velocity bounds (velocity, range and acceleration limits).
+        lower, upper: ``(n,)`` joint velocity bounds.
         row_names: ``(m,)`` what each row is (``"human:<entity>:<region>"``, ``"floor:<entity>"``).
+        row_scale: ``(m,)`` > 0, ``row / row_scale`` is in m/s (see
+            :class:`~hri_gym.safety.constraints.Rows`); ones by default.
+        row_pose: ``(m,)`` the person's pose each row comes from (-1: not the person).
 
     ``P`` is symmetric, so its C-ordered array is also the column-major one the solver reads.
     """
@@ -30,15 +52,21 @@ class FilterProblem:
     lower: np.ndarray
     upper: np.ndarray
     row_names: tuple[str, ...] = ()
+    row_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
+    row_pose: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     def __post_init__(self) -> None:
-        n = self.c.shape[0]
+        n, m = self.c.shape[0], self.h.shape[0]
         if self.P.shape != (n, n) or self.G.shape[1:] != (n,) or self.h.shape != self.G.shape[:1]:
             raise ValueError(
                 f"inconsistent QP shapes: P {self.P.shape}, c {self.c.shape}, G {self.G.shape}, h {self.h.shape}"
             )
         if self.lower.shape != (n,) or self.upper.shape != (n,):
             raise ValueError("lower and upper must match the number of variables")
+        if self.row_scale.shape != (m,):
+            object.__setattr__(self, "row_scale", np.ones(m))
+        if self.row_pose.shape != (m,):
+            object.__setattr__(self, "row_pose", np.full(m, -1))
 
     def violation(self, x: np.ndarray) -> float:
         """Largest constraint violation of ``x`` (0 when feasible)."""
@@ -56,34 +84,31 @@ class QPSolution:
 
     Attributes:
         found: True when the solver reports a solution and it satisfies every constraint
-            within ``tolerance``.
+            within the solver's ``tolerance``.
         x: ``(n,)`` the solution (NaN when not found: never use garbage from a failed solve).
-        status: the solver's status name.
+        status: ``"solved"``, ``"infeasible"``, ``"max_iter"`` or ``"failed"``, the same
+            for every backend.
+        raw_status: the backend's own status name.
         solve_time: wall time of the solve (s).
         iterations: solver iterations.
-        violation: largest constraint violation of the returned point (m/s-scale units).
+        violation: largest constraint violation of the returned point (units of the rows).
     """
 
     found: bool
     x: np.ndarray
     status: str
+    raw_status: str
     solve_time: float
     iterations: int
     violation: float
 
 
-class QPSolver:
-    """One piqp dense solver reused across ticks: set up on the first problem (or when the
-    number of rows changes), updated in place afterwards.
+class _Piqp:
+    """piqp's dense interior-point solver, set up on the first problem (or when the number of
+    rows changes) and updated in place afterwards."""
 
-    Args:
-        tolerance: feasibility accepted on the returned point.
-        max_iter: iteration limit; reaching it counts as a failed (timed-out) solve.
-    """
-
-    def __init__(self, tolerance: float = 1e-6, max_iter: int = 40) -> None:
-        self.tolerance = float(tolerance)
-        self.max_iter = int(max_iter)
+    def __init__(self, max_iter: int) -> None:
+        self.max_iter = max_iter
         self._solver = None
         self._shape: tuple[int, int] | None = None
 
@@ -96,17 +121,18 @@ class QPSolver:
         solver.settings.eps_rel = 1e-9
         solver.settings.preconditioner_reuse_on_update = True
         solver.settings.verbose = False
-        self._h_l = np.full(problem.h.shape, -np.inf)
         solver.setup(
             problem.P, problem.c, None, None, np.asfortranarray(problem.G),
-            self._h_l, problem.h, problem.lower, problem.upper,
+            np.full(problem.h.shape, -np.inf), problem.h, problem.lower, problem.upper,
         )
         self._solver = solver
-        self._solved_status = piqp.PIQP_SOLVED
         self._shape = problem.G.shape
+        self._statuses = {
+            piqp.PIQP_SOLVED: SOLVED, piqp.PIQP_PRIMAL_INFEASIBLE: INFEASIBLE,
+            piqp.PIQP_DUAL_INFEASIBLE: INFEASIBLE, piqp.PIQP_MAX_ITER_REACHED: MAX_ITER,
+        }
 
-    def solve(self, problem: FilterProblem) -> QPSolution:
-        start = time.perf_counter()
+    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
         if self._solver is None or self._shape != problem.G.shape:
             self._setup(problem)
         else:
@@ -116,20 +142,79 @@ class QPSolver:
             )
         assert self._solver is not None
         status = self._solver.solve()
-        elapsed = time.perf_counter() - start
         result = self._solver.result
-        x = np.array(result.x, dtype=float)
-        if status == self._solved_status and np.isfinite(x).all():
+        return np.array(result.x, dtype=float), self._statuses.get(status, FAILED), status.name, int(result.info.iter)
+
+
+class _Daqp:
+    """daqp's dual active-set solver (exact on small dense problems; no state across ticks)."""
+
+    # daqp's exit flags (see its documentation).
+    _FLAGS: ClassVar[dict[int, str]] = {1: SOLVED, 2: SOLVED, -1: INFEASIBLE, -3: MAX_ITER}
+    _NAMES: ClassVar[dict[int, str]] = {
+        1: "OPTIMAL", 2: "SOFT_OPTIMAL", -1: "INFEASIBLE", -2: "CYCLING", -3: "ITERLIMIT",
+        -4: "NONCONVEX", -5: "OVERDETERMINED_INITIAL",
+    }
+
+    def __init__(self, max_iter: int) -> None:
+        self.max_iter = max_iter
+
+    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
+        import daqp
+
+        n, m = problem.c.shape[0], problem.h.shape[0]
+        upper = np.concatenate((problem.upper, problem.h))
+        lower = np.concatenate((problem.lower, np.full(m, -1e30)))
+        x, _, flag, info = daqp.solve(
+            np.ascontiguousarray(problem.P), problem.c, np.ascontiguousarray(problem.G), upper,
+            lower, np.zeros(n + m, dtype=np.int32), iter_limit=self.max_iter,
+        )
+        return (
+            np.asarray(x, dtype=float), self._FLAGS.get(flag, FAILED), self._NAMES.get(flag, f"FLAG_{flag}"),
+            int(info["iterations"]),
+        )
+
+
+class QPSolver:
+    """Solves :class:`FilterProblem` with one backend.
+
+    Args:
+        backend: ``"piqp"`` or ``"daqp"``.
+        tolerance: largest constraint violation accepted on the returned point.
+        max_iter: iteration limit; ``None`` for the backend's own (piqp 40, daqp 1000).
+            Reaching it is status ``"max_iter"``.
+
+    A solver keeps the backend's state between calls (piqp's factorisation), so make one per
+    problem stream and a new one for a new episode: results then never depend on what was
+    solved before.
+    """
+
+    def __init__(self, backend: str = "piqp", tolerance: float = 1e-6, max_iter: int | None = None) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown QP backend {backend!r}; choose from {', '.join(BACKENDS)}")
+        self.backend = backend
+        self.tolerance = float(tolerance)
+        self.max_iter = int(max_iter if max_iter is not None else (40 if backend == "piqp" else 1000))
+        self._impl = _Piqp(self.max_iter) if backend == "piqp" else _Daqp(self.max_iter)
+
+    def solve(self, problem: FilterProblem) -> QPSolution:
+        start = time.perf_counter()
+        x, status, raw, iterations = self._impl.solve(problem)
+        elapsed = time.perf_counter() - start
+        if status == SOLVED and np.isfinite(x).all():
             violation = problem.violation(x)
         else:
             violation = float("inf")
         found = violation <= self.tolerance
+        if status == SOLVED and not found:
+            status = FAILED
         return QPSolution(
             found=found,
             x=x if found else np.full_like(x, np.nan),
-            status=status.name,
+            status=status,
+            raw_status=raw,
             solve_time=elapsed,
-            iterations=int(result.info.iter),
+            iterations=iterations,
             violation=violation,
         )
 
@@ -139,7 +224,7 @@ def stop_command(bounds_lower: np.ndarray, bounds_upper: np.ndarray) -> np.ndarr
 
     The bounds are separable, so its solution is the projection of zero onto the box: each
     joint decelerates as fast as its acceleration limit allows, and a joint past a range limit
-    moves back. The caller passes consistent bounds (``VFIFilter.bounds`` clips the range
-    interval into the velocity and acceleration box).
+    moves back. The caller passes consistent bounds (``GuardedController.bounds`` clips the
+    range interval into the velocity and acceleration box).
     """
     return np.minimum(np.maximum(0.0, bounds_lower), bounds_upper)

@@ -3,31 +3,16 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from hri_gym.humans.prediction import Predictor
 from hri_gym.humans.skeleton import REGIONS
-from hri_gym.safety.filter import FilterConfig, TickReport, VFIFilter
-
-
-class TickController(Protocol):
-    """What :class:`ActionFilterWrapper` runs: a callable on each control tick with a report.
-
-    ``__call__(tick)`` returns the joint velocity to command (rad/s, shape ``(7,)``) and never
-    raises; ``reset()`` forgets the episode; ``report`` is the last tick's
-    :class:`~hri_gym.safety.TickReport`; ``summary()`` that report as plain values.
-    """
-
-    report: TickReport
-
-    def __call__(self, tick: Any) -> np.ndarray: ...
-
-    def reset(self) -> None: ...
-
-    def summary(self) -> dict[str, Any]: ...
+from hri_gym.safety.filter import FilterConfig, VFIFilter
+from hri_gym.safety.reasons import reason_code
+from hri_gym.safety.tick import ControlTick, TickController
 
 
 class ActionFilterWrapper(gym.Wrapper):
@@ -40,7 +25,10 @@ class ActionFilterWrapper(gym.Wrapper):
     or ``"stopped"`` at the step's last tick), ``reason`` (why it stopped), ``stopped_ticks``
     and ``ticks``, ``reasons`` (every stop reason seen in the step), ``margin`` (region ->
     smallest ``distance - d_safe`` in the step, m, as the controller saw it), ``solve_time_mean``
-    and ``solve_time_max`` (s), plus the controller's own :meth:`TickController.summary`.
+    and ``solve_time_max`` (s), ``relaxed_ticks`` and ``slack_max`` (ticks sent from the
+    relaxed problem, and its largest row violation in the step, m/s), plus the last tick's
+    :meth:`~hri_gym.safety.tick.TickReport.summary` (``status`` ``"ok"``, ``"relaxed"`` or
+    ``"stopped"``, ``reason``, ``slack``, ``conflict``, ...).
     """
 
     def __init__(self, env: gym.Env, controller: TickController) -> None:
@@ -57,29 +45,35 @@ class ActionFilterWrapper(gym.Wrapper):
     def _clear(self) -> None:
         self._ticks = 0
         self._stopped = 0
+        self._relaxed = 0
+        self._slack_max = 0.0
         self._reasons: set[str] = set()
         self._margin = np.full(len(REGIONS), np.inf)
         self._solve_total = 0.0
         self._solve_max = 0.0
 
-    def _tick(self, tick: Any) -> np.ndarray:
+    def _tick(self, tick: ControlTick) -> np.ndarray:
         qd = self.controller(tick)
         report = self.controller.report
         self._ticks += 1
         if report.stopped:
             self._stopped += 1
-            self._reasons.add(report.reason.split(":")[0])
+            self._reasons.add(reason_code(report.reason))
+        elif report.relaxed:
+            self._relaxed += 1
+            self._slack_max = max(self._slack_max, *report.slack.values(), 0.0)
         self._margin = np.fmin(self._margin, report.margin)
         self._solve_total += report.solve_time
         self._solve_max = max(self._solve_max, report.solve_time)
         return qd
 
     def _info(self) -> dict[str, Any]:
-        last = self.controller.summary()
         return {
-            **last,
+            **self.controller.report.summary(),
             "ticks": self._ticks,
             "stopped_ticks": self._stopped,
+            "relaxed_ticks": self._relaxed,
+            "slack_max": self._slack_max,
             "reasons": sorted(self._reasons),
             "margin": {r: float(m) if np.isfinite(m) else float("nan") for r, m in zip(REGIONS, self._margin, strict=True)},
             "solve_time_mean": self._solve_total / max(self._ticks, 1),
@@ -121,7 +115,9 @@ class SafetyFilter(ActionFilterWrapper):
         d_safe: safe distance per region (m); default the env's own.
         k_sigma, eta_d, jacobians, entities, zeta: see :class:`FilterConfig`
             (``zeta`` is ``use_zeta``).
-        **options: any other :class:`FilterConfig` field.
+        **options: any other :class:`FilterConfig` field, e.g. ``on_infeasible="stop"`` (the
+            thesis's behaviour when the QP has no solution; default ``"relax"``) or
+            ``solver="daqp"``.
     """
 
     def __init__(

@@ -1,0 +1,213 @@
+"""`GuardedController`: the one per-tick guard every safety controller runs before deciding.
+
+At every control tick it checks, in this order, and stops the robot with the reason when a
+check fails (each joint decelerates as fast as its acceleration limit allows; see
+:func:`~hri_gym.safety.qp.stop_command`):
+
+1. the clock: a tick earlier than the last one starts a new episode (:meth:`reset`);
+2. the robot state: finite joint positions, within their range (``RANGE_TOLERANCE``);
+3. the nominal command: finite;
+4. the person (:class:`~hri_gym.safety.person.PersonTracker`): a trusted, fresh frame
+   (covered camera, lost, implausible or stale joints, a failed or stale prediction stop);
+   every joint of a guarded region present;
+5. the kinematics of the robot entities and the person's closest places to them.
+
+Then it hands a :class:`TickState` to the subclass's :meth:`decide`. Any exception stops the
+robot with :data:`~hri_gym.safety.reasons.FILTER_ERROR`: the control loop never raises.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from hri_gym.geometry import CriticalPoints, SkeletonObstacle
+from hri_gym.humans.skeleton import REGIONS
+from hri_gym.metrics import check_d_safe, check_entities
+from hri_gym.robot.model import RobotModel
+from hri_gym.safety.constraints import (
+    JointAccelerationLimit,
+    JointBounds,
+    JointRangeLimit,
+    JointVelocityLimit,
+)
+from hri_gym.safety.person import PersonTracker
+from hri_gym.safety.qp import stop_command
+from hri_gym.safety.reasons import (
+    FILTER_ERROR,
+    HUMAN_JOINTS_MISSING,
+    NO_HUMAN_DATA,
+    NOMINAL_NOT_FINITE,
+    ROBOT_OUT_OF_LIMITS,
+    ROBOT_STATE_NOT_FINITE,
+)
+from hri_gym.safety.tick import N_ARM, ControlTick, TickReport
+
+#: How far past a range limit (rad) a joint may be before the robot is stopped: the
+#: simulator's limits are soft, so a joint resting on its limit may sit a hair past it.
+RANGE_TOLERANCE = 1e-3
+
+
+class TickState:
+    """What a controller decides on, after the guard's checks (one object, refreshed).
+
+    Attributes:
+        time: s. q, qd_previous, nominal: ``(7,)`` rad, rad/s (the previous command, the
+            policy's joint velocity). v_nominal: ``(3,)`` m/s or None (joint-velocity policy).
+        physical: velocity and acceleration bounds; full: those with the range limits.
+        entities: the robot points' names; positions ``(E, 3)`` m; jacobians ``(E, 3, 7)``.
+        obstacle: the person; critical: their closest places to the entities.
+    """
+
+    __slots__ = (
+        "critical", "entities", "full", "jacobians", "nominal", "obstacle", "physical",
+        "positions", "q", "qd_previous", "time", "v_nominal",
+    )
+
+    def __init__(self, entities: tuple[str, ...]) -> None:
+        self.entities = entities
+        self.positions = np.zeros((len(entities), 3))
+        self.jacobians = np.zeros((len(entities), 3, N_ARM))
+        self.time = 0.0
+        self.q = np.zeros(N_ARM)
+        self.qd_previous = np.zeros(N_ARM)
+        self.nominal = np.zeros(N_ARM)
+        self.v_nominal: np.ndarray | None = None
+
+    # Set by the guard before ``decide``; typed here for readers and the type checker.
+    physical: JointBounds
+    full: JointBounds
+    obstacle: SkeletonObstacle
+    critical: CriticalPoints
+
+
+class GuardedController(ABC):
+    """Base of the per-tick safety controllers (the VFI filter and the reactive baselines).
+
+    Args:
+        robot: kinematics of the robot (Pinocchio, from the same MJCF as the simulation).
+        d_safe: safe distance per region (m); a region at 0 is not guarded.
+        entities: robot points kept away from the person (``"ee"``, ``"joint6"``, ...).
+        dt: control period (s).
+        person: the tracker of the person (the VFI filter's has the predictor); None: one
+            of the current camera frame only, with the default frame checks.
+        range_gain: ``eta_JRL`` of the joint range limit (1/s).
+    """
+
+    def __init__(
+        self, robot: RobotModel, d_safe: dict[str, float], entities: tuple[str, ...],
+        dt: float, person: PersonTracker | None = None, range_gain: float = 1.0,
+    ) -> None:
+        self.robot = robot
+        self.d_safe = check_d_safe(d_safe, d_safe)
+        self.entities = check_entities(entities)
+        self.dt = float(dt)
+        self.region_ds = np.array([self.d_safe[r] for r in REGIONS])
+        self.active = self.region_ds > 0
+        if not self.active.any():
+            raise ValueError("every safe distance is 0: the controller would guard nothing")
+        self.velocity_limit = JointVelocityLimit(robot.limits)
+        self.acceleration_limit = JointAccelerationLimit(robot.limits, dt)
+        self.range_limit = JointRangeLimit(robot.limits, range_gain)
+        self.person = person if person is not None else PersonTracker(self.region_ds)
+        self.state = TickState(self.entities)
+        self.report = TickReport()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the episode."""
+        self.report.clear()
+        self.person.reset()
+        self._last_tick_time = -math.inf
+
+    @property
+    def obstacle(self) -> SkeletonObstacle | None:
+        """The person as last trusted (None before the first trusted frame)."""
+        return self.person.obstacle
+
+    def bounds(self, q: np.ndarray, qd_previous: np.ndarray) -> tuple[JointBounds, JointBounds]:
+        """``(physical, full)`` joint bounds: velocity and acceleration limits, and those with
+        the range limits too. Where a range bound cannot be reached within the acceleration
+        limit (a joint past its range, or moving too fast towards it), that joint's bounds
+        collapse onto the physical bound nearest to the range bound: it goes towards it as
+        fast as it may, never further away."""
+        physical = self.velocity_limit.compute_bounds().intersect(
+            self.acceleration_limit.compute_bounds(qd_previous)
+        )
+        rng = self.range_limit.compute_bounds(q)
+        full = JointBounds(
+            np.minimum(np.maximum(rng.lower, physical.lower), physical.upper),
+            np.minimum(np.maximum(rng.upper, physical.lower), physical.upper),
+        )
+        return physical, full
+
+    def stop(self, bounds: JointBounds, reason: str) -> np.ndarray:
+        """The stop command within ``bounds``, with ``reason`` in the report."""
+        self.report.stopped = True
+        self.report.reason = reason
+        return stop_command(bounds.lower, bounds.upper)
+
+    def __call__(self, tick: ControlTick) -> np.ndarray:
+        if tick.time < self._last_tick_time:  # the clock went back: a new episode
+            self.reset()
+        self._last_tick_time = tick.time
+        self.report.clear()
+        prev = np.asarray(tick.qd_previous, dtype=float)
+        if not np.isfinite(prev).all():
+            prev = np.zeros(N_ARM)
+        physical, _ = self.bounds(np.zeros(N_ARM), prev)
+        try:
+            self.person.see(tick.human)
+            reason = self._check(tick, prev)
+            if reason:
+                return self.stop(self.state.full if reason != ROBOT_STATE_NOT_FINITE else physical, reason)
+            qd = self.decide(self.state)
+            if self.report.stopped:
+                return qd
+            full = self.state.full
+            # A solver's tolerance may leave the box by ~1e-9: the command itself never does.
+            return np.minimum(np.maximum(qd, full.lower), full.upper)
+        except Exception as err:  # the control loop must never raise: stop instead
+            return self.stop(physical, f"{FILTER_ERROR}: {type(err).__name__}: {err}")
+
+    def _check(self, tick: ControlTick, prev: np.ndarray) -> str:
+        """Fill :attr:`state`; the reason to stop, or ""."""
+        s = self.state
+        q = np.asarray(tick.q, dtype=float)
+        if q.shape != (N_ARM,) or not np.isfinite(q).all():
+            return ROBOT_STATE_NOT_FINITE
+        s.time, s.q, s.qd_previous = float(tick.time), q, prev
+        s.physical, s.full = self.bounds(q, prev)
+        lim = self.robot.limits
+        if (q < lim.q_min - RANGE_TOLERANCE).any() or (q > lim.q_max + RANGE_TOLERANCE).any():
+            return ROBOT_OUT_OF_LIMITS
+        s.nominal = np.asarray(tick.qd_nominal, dtype=float)
+        s.v_nominal = None if tick.v_nominal is None else np.asarray(tick.v_nominal, dtype=float)
+        if not np.isfinite(s.nominal).all() or (s.v_nominal is not None and not np.isfinite(s.v_nominal).all()):
+            return NOMINAL_NOT_FINITE
+        reason = self.person.reason(s.time)
+        obstacle = self.person.obstacle
+        if reason or obstacle is None:
+            return reason or NO_HUMAN_DATA
+        if obstacle.missing[self.active].any():
+            return HUMAN_JOINTS_MISSING
+        s.obstacle = obstacle
+        self.robot.forward(q)
+        for i, name in enumerate(self.entities):
+            s.positions[i] = self.robot.frame_position(name)
+            s.jacobians[i] = self.robot.frame_jacobian(name)
+        s.critical = obstacle.query(s.positions)
+        self.report.margin[:] = np.where(self.active, s.critical.margin.min(axis=0), np.nan)
+        return ""
+
+    @abstractmethod
+    def decide(self, state: TickState) -> np.ndarray:
+        """The joint velocity (rad/s) for this tick, from a state that passed every check;
+        :meth:`stop` to stop. The guard clips it into ``state.full``."""
+
+    def summary(self) -> dict[str, Any]:
+        """The last tick's report as plain values."""
+        return self.report.summary()
