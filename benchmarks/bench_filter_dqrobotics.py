@@ -99,6 +99,7 @@ from hri_gym.robot.model import RobotModel
 from hri_gym.safety import (
     FilterConfig,
     FilterProblem,
+    FloorConstraint,
     JointBounds,
     QPSolver,
     VFIFilter,
@@ -196,10 +197,11 @@ class DQProblemBuilder:
         self.positions = np.zeros((len(names), 3))
         self.active = np.flatnonzero(filt.human_constraint.regions)
         self.eta_d = filt.human_constraint.eta_d
-        self.floor = filt.floor_constraint
+        self.floor = next(c for c in filt.constraints if isinstance(c, FloorConstraint))
         self.eye = np.eye(N_ARM)
         self.mismatch = 0.0  # largest look-up gap seen (m)
         self.cases = np.zeros(3, dtype=int)  # rows built per case: point, segment, plane
+        self.limited = False  # the last problem had a row beyond what the joint box reaches
 
     def kinematics(self, q: np.ndarray) -> list[Any]:
         """Points and translation Jacobians of the entities (and "ee"); returns the DQ points."""
@@ -286,10 +288,13 @@ class DQProblemBuilder:
         else:
             w_cost = (j_t.T @ j_t + lam * self.eye) if v_nominal is not None else self.eye
             c = -2.0 * (w_cost @ qd_nominal)
-        reachable = np.minimum(g * full.lower, g * full.upper).sum(axis=1)
-        limited = h < reachable
-        if limited.any():
+        if self.cfg.on_infeasible == "stop":  # as VFIFilter: rows cut to what the box reaches
+            reachable = np.minimum(g * full.lower, g * full.upper).sum(axis=1)
+            limited = h < reachable
+            self.limited = bool(limited.any())
             h = np.where(limited, reachable + 1e-9, h)
+        else:
+            self.limited = bool((h < np.minimum(g * full.lower, g * full.upper).sum(axis=1)).any())
         return FilterProblem(P=2.0 * w_cost, c=c, G=g, h=h, lower=full.lower, upper=full.upper), lookup
 
 
@@ -310,7 +315,7 @@ class CaseResult:
     max_dh: float  # max |h_ours - h_dq|
     max_dp: float  # max |p_ours - p_dq| (m), entity points
     active_ticks: int  # ticks with at least one human row active
-    limited_ticks: int  # ticks with a row cut to the joint bounds
+    limited_ticks: int  # ticks with a row asking for more than the joint bounds reach
     failed: int  # ticks where a solve failed (the robot got the stop command)
     disagree: int  # ticks where one side solved and the other did not
     cases: np.ndarray  # human rows built per case (point, segment, plane)
@@ -389,7 +394,7 @@ def run_case(
         for side in ((0, 1) if k % 2 == 0 else (1, 0)):
             if side == 0:
                 t0 = perf()
-                prob_o = filt.build_problem(q, qd_nominal, v_nominal, full, obstacle)
+                prob_o = filt.build_problem(filt.prepare(q, qd_previous, qd_nominal, v_nominal, obstacle))
                 t1 = perf()
                 sol_o = solver_ours.solve(prob_o)
                 t2 = perf()
@@ -401,6 +406,7 @@ def run_case(
                 sol_d = solver_dq.solve(prob_d)
                 t2 = perf()
                 tb_d, ts_d, tl = t1 - t0 - lookup, t2 - t1, lookup
+        limited_ticks += dq.limited
         if sol_o.found != sol_d.found:
             disagree += 1
         if not (sol_o.found and sol_d.found):
@@ -411,7 +417,6 @@ def run_case(
             max_dqd = max(max_dqd, float(np.abs(sol_o.x - sol_d.x).max()))
             active = prob_o.active(sol_o.x)[:human_rows]
             active_ticks += bool(active.any())
-        limited_ticks += bool(filt.report.limited_rows)
         max_dg = max(max_dg, float(np.abs(prob_o.G - prob_d.G).max()))
         max_dh = max(max_dh, float(np.abs(prob_o.h - prob_d.h).max()))
         ours_p = np.array([robot.frame_position(e) for e in entities])

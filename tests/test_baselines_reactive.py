@@ -26,12 +26,12 @@ from baselines import (
     repulsion,
     wrap,
 )
-from hri_gym.envs.base import ControlTick
+from hri_gym.safety.tick import ControlTick
 from hri_gym.envs.static_target_v0 import StaticTargetEnv
 from hri_gym.humans import ArrayHuman
 from hri_gym.humans.skeleton import HEAD, N_JOINTS, HumanPose
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety import filter as sf
+from hri_gym.safety import reasons
 from hri_gym.safety.qp import stop_command
 
 ROBOT = RobotModel.panda()
@@ -143,7 +143,7 @@ def test_protective_distance_and_allowed_speed_are_inverse() -> None:
 def test_separation_monitor_slows_then_stops_and_resumes_with_hysteresis() -> None:
     cfg = SeparationConfig()
     ctl = SeparationMonitor(ROBOT, HEAD_ONLY, dt=1.0, config=cfg)
-    ctl.gate.frames.max_jump = 10.0  # the person teleports between the test's distances
+    ctl.person.gate.max_jump = 10.0  # the person teleports between the test's distances
     v_nom = np.array([0.3, 0.0, 0.0])
     nominal = joint_velocity_for(v_nom)
     stop_at = cfg.protective_distance(0.0)
@@ -163,8 +163,7 @@ def test_separation_monitor_slows_then_stops_and_resumes_with_hysteresis() -> No
     assert np.allclose(out / np.linalg.norm(out), nominal / np.linalg.norm(nominal))  # same path
     out = at(stop_at - 0.01)
     assert ctl.report.stopped and ctl.report.reason.startswith(PROTECTIVE_STOP)
-    bounds = ctl.physical_bounds(nominal)
-    assert np.array_equal(out, stop_command(bounds.lower, bounds.upper))
+    assert np.array_equal(out, guard_stop(ctl, ctl.state.q, nominal))
     at(stop_at + 0.5 * cfg.resume_margin)  # left the stop distance but not by the margin
     assert ctl.report.stopped
     out = at(stop_at + 2 * cfg.resume_margin)  # clearly away: moves again (slowly, this near)
@@ -225,6 +224,14 @@ def test_the_monitors_braking_assumption_holds_for_the_simulated_panda(direction
 CONTROLLERS = [PotentialFieldController, SeparationMonitor]
 
 
+def guard_stop(ctl, q: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """The stop command the shared guard sends: within every limit (the range limits too)
+    where ``q`` is known, within the velocity and acceleration limits where it is not."""
+    physical, full = ctl.bounds(np.nan_to_num(q, posinf=0.0, neginf=0.0), previous)
+    bounds = full if np.isfinite(q).all() else physical
+    return stop_command(bounds.lower, bounds.upper)
+
+
 @pytest.mark.parametrize("cls", CONTROLLERS)
 def test_bad_input_stops_the_robot(cls) -> None:
     ctl = cls(ROBOT, HEAD_ONLY, dt=0.001)
@@ -233,28 +240,27 @@ def test_bad_input_stops_the_robot(cls) -> None:
     def check(t: ControlTick, reason: str) -> None:
         out = ctl(t)
         assert ctl.report.stopped and ctl.report.reason.startswith(reason), ctl.report.reason
-        bounds = ctl.physical_bounds(t.qd_previous)
-        assert np.array_equal(out, stop_command(bounds.lower, bounds.upper))
+        assert np.array_equal(out, guard_stop(ctl, t.q, t.qd_previous))
 
-    check(tick(None, moving, previous=moving), sf.NO_HUMAN_DATA)
+    check(tick(None, moving, previous=moving), reasons.NO_HUMAN_DATA)
     covered = HumanPose(np.full((N_JOINTS, 3), np.nan), np.zeros(N_JOINTS, bool), time=0.1, camera_covered=True)
-    check(tick(covered, moving, time=0.1, previous=moving), sf.CAMERA_COVERED)
+    check(tick(covered, moving, time=0.1, previous=moving), reasons.CAMERA_COVERED)
     ctl.reset()
     lost = person_at(1.5, time=0.2).positions.copy()
     lost[HEAD] = np.nan
-    check(tick(HumanPose(lost, np.isfinite(lost).all(axis=1), time=0.2), moving, time=0.2, previous=moving), sf.HUMAN_JOINTS_MISSING)
+    check(tick(HumanPose(lost, np.isfinite(lost).all(axis=1), time=0.2), moving, time=0.2, previous=moving), reasons.HUMAN_JOINTS_MISSING)
     ctl.reset()
     ctl(tick(person_at(1.5, time=0.0), moving, time=0.0))
     assert not ctl.report.stopped
-    check(tick(person_at(1.5, time=0.0), moving, time=0.5, previous=moving), sf.HUMAN_STALE)  # no new frame for 0.5 s
-    check(tick(person_at(1.5, time=0.5), np.full(7, np.nan), time=0.5, previous=moving), sf.NOMINAL_NOT_FINITE)
+    check(tick(person_at(1.5, time=0.0), moving, time=0.5, previous=moving), reasons.HUMAN_STALE)  # no new frame for 0.5 s
+    check(tick(person_at(1.5, time=0.5), np.full(7, np.nan), time=0.5, previous=moving), reasons.NOMINAL_NOT_FINITE)
     bad_q = tick(person_at(1.5, time=0.6), moving, time=0.6, previous=moving)
     bad_q.q = np.full(7, np.inf)
-    check(bad_q, sf.ROBOT_STATE_NOT_FINITE)
+    check(bad_q, reasons.ROBOT_STATE_NOT_FINITE)
     # A jump of the whole skeleton by a metre between frames is implausible.
     ctl.reset()
     ctl(tick(person_at(1.5, time=0.0), moving, time=0.0))
-    check(tick(person_at(2.6, time=1 / 30), moving, time=1 / 30, previous=moving), sf.HUMAN_IMPLAUSIBLE)
+    check(tick(person_at(2.6, time=1 / 30), moving, time=1 / 30, previous=moving), reasons.HUMAN_IMPLAUSIBLE)
 
 
 @pytest.mark.parametrize("method", list(METHODS))

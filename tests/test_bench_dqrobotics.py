@@ -44,7 +44,7 @@ def test_plane_row_matches():
     dq = bench.DQProblemBuilder(filt)
     _, full = filt.bounds(q, np.zeros(7))
     qd_nominal = np.full(7, 0.1)
-    ours = filt.build_problem(q, qd_nominal, None, full, person.obstacle)
+    ours = filt.build_problem(filt.prepare(q, np.zeros(7), qd_nominal, None, person.obstacle))
     theirs, _ = dq.build_problem(q, qd_nominal, None, full, person)
     assert dq.cases[PLANE] >= 1
     np.testing.assert_allclose(theirs.G, ours.G, atol=1e-12)

@@ -18,13 +18,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from people import STANDING, walking_person
 
-from hri_gym.envs.base import ControlTick
+from hri_gym.safety.tick import ControlTick
 from hri_gym.geometry import SkeletonObstacle
 from hri_gym.humans.prediction import ZeroVelocityPredictor
 from hri_gym.humans.skeleton import HEAD, L_SHOULDER, N_JOINTS, R_SHOULDER, TORSO, HumanPose
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety import FilterConfig, FilterProblem, QPSolver, VFIFilter, stop_command
-from hri_gym.safety import filter as sf
+from hri_gym.safety import BACKENDS, FilterConfig, FilterProblem, QPSolver, VFIFilter, stop_command
+from hri_gym.safety import reasons
 
 ROBOT = RobotModel.panda()
 LIM = ROBOT.limits
@@ -114,7 +114,7 @@ def settle(filt: VFIFilter, tick: ControlTick, max_ticks: int = 3000) -> np.ndar
     """Feed the command back as ``qd_previous`` at a fixed ``q`` until it stops changing."""
     for _ in range(max_ticks):
         qd = filt(tick)
-        if filt.report.limited_rows == 0 and np.abs(qd - tick.qd_previous).max() < 1e-10:
+        if not filt.report.relaxed and np.abs(qd - tick.qd_previous).max() < 1e-10:
             return qd
         tick.qd_previous = qd
     raise AssertionError("the command did not settle")
@@ -158,7 +158,7 @@ def test_far_person_leaves_the_nominal_unchanged(v, mode) -> None:
     qd = filt(tick)
     assert not filt.report.stopped, filt.summary()
     np.testing.assert_allclose(qd, qd_nom, rtol=0, atol=1e-6)
-    assert filt.report.active_rows == 0 and filt.report.limited_rows == 0
+    assert filt.report.active_rows == 0 and not filt.report.relaxed
     assert (filt.report.margin > 1.0).all()
 
 
@@ -202,7 +202,7 @@ def test_violated_zone_pushes_back_at_eta_d(eta_d, direction) -> None:
     filt = make_filter(d_safe=HEAD_ONLY, eta_d=eta_d)
     tick = make_tick(human=pose(body))
     qd = settle(filt, tick)  # qd_previous is now the solution: the acceleration limit is slack
-    assert not filt.report.stopped and filt.report.limited_rows == 0
+    assert not filt.report.stopped and not filt.report.relaxed
     assert filt.report.active_rows == 1
     rate = squared_distance_rate(Q0, qd, body)
     assert rate == pytest.approx(-eta_d * (d**2 - d_safe**2), rel=1e-5)
@@ -215,7 +215,7 @@ def test_acceleration_limit_binds_on_a_violated_zone() -> None:
     tick = make_tick(human=pose(body))  # at rest: the demanded push-out is beyond one tick
     qd = filt(tick)
     assert not filt.report.stopped
-    assert filt.report.limited_rows > 0
+    assert filt.report.relaxed
     assert_within_limits(qd, tick.qd_previous)
     # As fast outward as the box allows: J_D qd at its maximum over |qd_i| <= step_i.
     p = frame()
@@ -284,7 +284,7 @@ def _moving_tick(human, **kwargs) -> ControlTick:
 def test_stop_without_any_frame() -> None:
     filt = make_filter()
     tick = _moving_tick(None)
-    assert_stop(filt, tick, filt(tick), sf.NO_HUMAN_DATA)
+    assert_stop(filt, tick, filt(tick), reasons.NO_HUMAN_DATA)
 
 
 def test_stop_when_the_camera_is_covered_and_resume() -> None:
@@ -293,9 +293,9 @@ def test_stop_when_the_camera_is_covered_and_resume() -> None:
     assert not filt.report.stopped
     covered = HumanPose(np.full((N_JOINTS, 3), np.nan), np.zeros(N_JOINTS, bool), time=1 / 30, camera_covered=True)
     tick = _moving_tick(covered, time=1 / 30)
-    assert_stop(filt, tick, filt(tick), sf.CAMERA_COVERED)
+    assert_stop(filt, tick, filt(tick), reasons.CAMERA_COVERED)
     tick = _moving_tick(covered, time=1.5 / 30)  # the same frame again: still stopped
-    assert_stop(filt, tick, filt(tick), sf.CAMERA_COVERED)
+    assert_stop(filt, tick, filt(tick), reasons.CAMERA_COVERED)
     qd = filt(_moving_tick(far_person(2 / 30), time=2 / 30))
     assert not filt.report.stopped
     np.testing.assert_allclose(qd, MOVING, atol=1e-6)
@@ -307,7 +307,7 @@ def test_stop_when_a_joint_is_missing(joint) -> None:
     valid = np.ones(N_JOINTS, bool)
     valid[joint] = False
     tick = _moving_tick(pose(STANDING + np.array([2.5, 0.0, -0.8]), valid=valid))
-    assert_stop(filt, tick, filt(tick), sf.HUMAN_JOINTS_MISSING)
+    assert_stop(filt, tick, filt(tick), reasons.HUMAN_JOINTS_MISSING)
 
 
 def test_stop_on_a_skeleton_jump_and_recover_on_a_new_track() -> None:
@@ -322,7 +322,7 @@ def test_stop_on_a_skeleton_jump_and_recover_on_a_new_track() -> None:
     n = filt.config.max_rejected_frames
     for k in range(2, 2 + n):
         tick = _moving_tick(pose(jumped, k / 30), time=k / 30)
-        assert_stop(filt, tick, filt(tick), sf.HUMAN_IMPLAUSIBLE)
+        assert_stop(filt, tick, filt(tick), reasons.HUMAN_IMPLAUSIBLE)
     # One implausible frame more: it is a new track, not a glitch.
     qd = filt(_moving_tick(pose(jumped, (2 + n) / 30), time=(2 + n) / 30))
     assert not filt.report.stopped, filt.summary()
@@ -334,7 +334,7 @@ def test_a_single_glitch_frame_is_rejected_and_the_track_continues() -> None:
     base = STANDING + np.array([2.0, 0.0, -0.8])
     filt(_moving_tick(pose(base, 0.0)))
     tick = _moving_tick(pose(base + np.array([0.0, 0.5, 0.0]), 1 / 30), time=1 / 30)
-    assert_stop(filt, tick, filt(tick), sf.HUMAN_IMPLAUSIBLE)
+    assert_stop(filt, tick, filt(tick), reasons.HUMAN_IMPLAUSIBLE)
     filt(_moving_tick(pose(base, 2 / 30), time=2 / 30))
     assert not filt.report.stopped
 
@@ -346,7 +346,7 @@ def test_stop_on_stale_frames() -> None:
     filt(_moving_tick(far_person(0.0), time=0.9 * age))
     assert not filt.report.stopped
     tick = _moving_tick(far_person(0.0), time=age + 0.01)
-    assert_stop(filt, tick, filt(tick), sf.HUMAN_STALE)
+    assert_stop(filt, tick, filt(tick), reasons.HUMAN_STALE)
     filt(_moving_tick(far_person(age + 0.01), time=age + 0.02))
     assert not filt.report.stopped
 
@@ -385,7 +385,7 @@ def test_stop_when_the_predictor_raises_and_resume() -> None:
     predictor = _RaisingPredictor()
     filt = make_filter(predictor)
     tick = _moving_tick(far_person(0.0))
-    assert_stop(filt, tick, filt(tick), sf.PREDICTOR_FAILED)
+    assert_stop(filt, tick, filt(tick), reasons.PREDICTOR_FAILED)
     assert "the network is gone" in filt.report.reason
     predictor.broken = False
     filt(_moving_tick(far_person(1 / 30), time=1 / 30))
@@ -396,7 +396,7 @@ def test_stop_when_the_predictor_raises_and_resume() -> None:
 def test_stop_when_the_predictor_returns_nan(what) -> None:
     filt = make_filter(_NaNPredictor(what), k_sigma=1.0)
     tick = _moving_tick(far_person(0.0))
-    assert_stop(filt, tick, filt(tick), sf.PREDICTOR_FAILED)
+    assert_stop(filt, tick, filt(tick), reasons.PREDICTOR_FAILED)
 
 
 def test_stop_when_the_prediction_runs_out() -> None:
@@ -405,7 +405,7 @@ def test_stop_when_the_prediction_runs_out() -> None:
     filt(_moving_tick(far_person(0.0)))
     assert not filt.report.stopped
     tick = _moving_tick(far_person(0.0), time=0.15)
-    assert_stop(filt, tick, filt(tick), sf.PREDICTION_STALE)
+    assert_stop(filt, tick, filt(tick), reasons.PREDICTION_STALE)
 
 
 def test_stop_when_q_is_outside_its_range_pulls_it_back() -> None:
@@ -418,7 +418,7 @@ def test_stop_when_q_is_outside_its_range_pulls_it_back() -> None:
     for k in range(1500):
         tick = make_tick(q=q, qd_previous=prev, human=far_person(math.floor(k * DT * 30) / 30), time=k * DT)
         qd = filt(tick)
-        assert filt.report.stopped and filt.report.reason.startswith(sf.ROBOT_OUT_OF_LIMITS)
+        assert filt.report.stopped and filt.report.reason.startswith(reasons.ROBOT_OUT_OF_LIMITS)
         assert_within_limits(qd, prev)
         assert qd[0] <= 0 and qd[3] >= 0  # never further out
         assert (qd[[1, 2, 4, 5, 6]] == 0).all()
@@ -439,7 +439,7 @@ def test_stop_out_of_range_while_moving_outwards_turns_back() -> None:
     prev[5] = 0.5  # still moving further out
     tick = make_tick(q=q, qd_previous=prev, human=far_person())
     qd = filt(tick)
-    assert filt.report.reason.startswith(sf.ROBOT_OUT_OF_LIMITS)
+    assert filt.report.reason.startswith(reasons.ROBOT_OUT_OF_LIMITS)
     assert_within_limits(qd, prev)
     assert qd[5] == pytest.approx(prev[5] - STEP[5])  # the hardest braking allowed
 
@@ -450,7 +450,7 @@ def test_stop_when_q_is_not_finite(bad) -> None:
     q = Q0.copy()
     q[2] = bad
     tick = _moving_tick(far_person(), q=q)
-    assert_stop(filt, tick, filt(tick), sf.ROBOT_STATE_NOT_FINITE)
+    assert_stop(filt, tick, filt(tick), reasons.ROBOT_STATE_NOT_FINITE)
 
 
 @pytest.mark.parametrize("where", ["qd_nominal", "v_nominal"])
@@ -463,7 +463,7 @@ def test_stop_when_the_nominal_is_not_finite(where, bad) -> None:
         tick.qd_nominal[4] = bad
     else:
         tick.v_nominal = np.array([0.1, bad, 0.0])
-    assert_stop(filt, tick, filt(tick), sf.NOMINAL_NOT_FINITE)
+    assert_stop(filt, tick, filt(tick), reasons.NOMINAL_NOT_FINITE)
 
 
 def test_stop_when_three_entities_are_boxed_in() -> None:
@@ -472,14 +472,20 @@ def test_stop_when_three_entities_are_boxed_in() -> None:
     entities = ("ee", "joint6", "joint5")
     centre = (frame("ee") + frame("joint5")) / 2
     body = head_first(centre, 0.0, (1.0, 0.0, 0.0))  # the head point right between them
-    filt = make_filter(d_safe=HEAD_ONLY, entities=entities)
+    filt = make_filter(d_safe=HEAD_ONLY, entities=entities, on_infeasible="stop")
     tick = _moving_tick(pose(body))
-    assert_stop(filt, tick, filt(tick), sf.QP_INFEASIBLE)
-    assert filt.report.status.endswith("INFEASIBLE")
+    assert_stop(filt, tick, filt(tick), reasons.QP_INFEASIBLE)
+    assert filt.report.solver_status.endswith("INFEASIBLE")
+    # The conflict names the rows that cannot hold and the bounds the relaxed command meets.
+    conflict = filt.report.conflict
+    assert {r["entity"] for r in conflict["rows"]} <= set(entities) and conflict["rows"]
+    assert all(r["region"] == "head" and r["slack"] > 0 for r in conflict["rows"])
+    assert conflict["limits"] and all(" (" in name for name in conflict["limits"])
 
 
-def test_stop_on_contradictory_rows(monkeypatch) -> None:
-    filt = make_filter()
+@pytest.mark.parametrize("mode", ["relax", "stop"])
+def test_contradictory_rows_relax_within_the_limits_or_stop(monkeypatch, mode) -> None:
+    filt = make_filter(on_infeasible=mode)
     build = filt.build_problem
 
     def contradictory(*args, **kwargs) -> FilterProblem:
@@ -493,30 +499,58 @@ def test_stop_on_contradictory_rows(monkeypatch) -> None:
 
     monkeypatch.setattr(filt, "build_problem", contradictory)
     tick = _moving_tick(far_person())
-    assert_stop(filt, tick, filt(tick), sf.QP_INFEASIBLE)
+    qd = filt(tick)
+    if mode == "stop":
+        assert_stop(filt, tick, qd, reasons.QP_INFEASIBLE)
+        return
+    report = filt.report
+    assert report.status == "relaxed" and report.reason.startswith(reasons.QP_INFEASIBLE)
+    assert_within_limits(qd, tick.qd_previous)
+    # Row a holds; row b (qd_2 >= 0.001) is broken by the least the acceleration limit allows:
+    # joint 2 at its upper acceleration bound exactly, the other joints on the nominal.
+    upper_2 = MOVING[1] + STEP[1]
+    assert qd[1] == pytest.approx(upper_2, abs=1e-9)
+    assert set(report.slack) == {"b"}
+    assert report.slack["b"] == pytest.approx(1e-3 - upper_2, abs=1e-8)
+    assert report.conflict["limits"] == ["joint2 upper (acceleration)"]
+    np.testing.assert_allclose(np.delete(qd, 1), np.delete(MOVING, 1), atol=1e-6)
 
 
-def test_qp_solver_reports_infeasible_without_garbage() -> None:
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_qp_solver_reports_infeasible_without_garbage(backend) -> None:
     g = np.array([[1.0, 0.0], [-1.0, 0.0]])
     problem = FilterProblem(P=np.eye(2), c=np.zeros(2), G=g, h=np.array([-1.0, -1.0]),
                             lower=np.full(2, -5.0), upper=np.full(2, 5.0))
-    solution = QPSolver().solve(problem)
+    solution = QPSolver(backend).solve(problem)
     assert not solution.found and np.isnan(solution.x).all()
-    assert "INFEASIBLE" in solution.status
+    assert solution.status == "infeasible"
 
 
-def test_stop_on_the_solver_iteration_limit() -> None:
+def test_a_cold_solver_at_its_iteration_limit_does_not_stop_the_robot() -> None:
+    """The hard solve runs out of iterations on a problem that has a solution: the relaxed
+    problem finds that out and its solution, which keeps every row, is sent."""
     filt = make_filter(d_safe=HEAD_ONLY)
     filt.solver = QPSolver(max_iter=1)
-    tick = _moving_tick(pose(head_first(frame(), 0.5)))
-    assert_stop(filt, tick, filt(tick), sf.SOLVER_TIMEOUT)
-    assert "iteration" in filt.report.reason
+    body = head_first(frame(), 0.62)  # just outside the zone, the nominal heading into it
+    tick = make_tick(qd_nominal=resolve([-0.3, 0.0, 0.0]), human=pose(body))
+    qd = filt(tick)
+    assert filt.report.status == "ok" and filt.report.solver_status == "PIQP_MAX_ITER_REACHED"
+    problem = filt.build_problem(filt.state_at(tick))
+    assert problem.violation(qd) <= 1e-6
+
+
+def test_stop_when_the_relaxed_problem_fails_too() -> None:
+    filt = make_filter(d_safe=HEAD_ONLY)
+    filt.solver = QPSolver(max_iter=1)
+    filt.relaxation._worst = QPSolver(max_iter=1)
+    tick = make_tick(qd_nominal=resolve([-0.3, 0.0, 0.0]), human=pose(head_first(frame(), 0.62)))
+    assert_stop(filt, tick, filt(tick), reasons.SOLVER_FAILED)
 
 
 def test_stop_on_the_solve_time_limit() -> None:
     filt = make_filter(d_safe=HEAD_ONLY, solve_timeout=1e-12)
     tick = _moving_tick(pose(head_first(frame(), 0.5)))
-    assert_stop(filt, tick, filt(tick), sf.SOLVER_TIMEOUT)
+    assert_stop(filt, tick, filt(tick), reasons.SOLVER_TIMEOUT)
 
 
 def test_stop_when_the_filter_itself_fails(monkeypatch) -> None:
@@ -527,7 +561,7 @@ def test_stop_when_the_filter_itself_fails(monkeypatch) -> None:
 
     monkeypatch.setattr(filt, "build_problem", broken)
     tick = _moving_tick(far_person())
-    assert_stop(filt, tick, filt(tick), sf.FILTER_ERROR)
+    assert_stop(filt, tick, filt(tick), reasons.FILTER_ERROR)
 
 
 def test_a_stop_brings_the_joints_to_rest_within_the_deceleration_time() -> None:
@@ -538,7 +572,7 @@ def test_a_stop_brings_the_joints_to_rest_within_the_deceleration_time() -> None
     for k in range(ticks + 1):
         tick = make_tick(qd_nominal=MOVING, qd_previous=prev, human=covered, time=k * DT)
         qd = filt(tick)
-        assert_stop(filt, tick, qd, sf.CAMERA_COVERED)
+        assert_stop(filt, tick, qd, reasons.CAMERA_COVERED)
         prev = qd
     assert (prev == 0).all()
 
@@ -630,7 +664,7 @@ def test_property_command_is_finite_and_within_the_limits(q, prev, nominal, v, h
             human = HumanPose(human.positions, human.valid, time=k / 30, camera_covered=human.camera_covered)
         tick = make_tick(q=q, qd_nominal=nominal, v_nominal=v, qd_previous=prev, human=human, time=k / 30)
         qd = filt(tick)  # never raises
-        assert not filt.report.reason.startswith(sf.FILTER_ERROR), filt.report.reason
+        assert not filt.report.reason.startswith(reasons.FILTER_ERROR), filt.report.reason
         assert_within_limits(qd, prev)
         if in_range:
             # Never further past a range bound: each joint meets eta (q_lim - q), or brakes
@@ -670,10 +704,9 @@ def test_row_counts_and_names_for_one_and_three_jacobians() -> None:
     entities = ("ee", "joint6")
     three = make_filter(jacobians=3, entities=entities)
     one = make_filter(jacobians=1, entities=entities)
-    full = three.bounds(Q0, np.zeros(7))[1]
     obstacle = SkeletonObstacle(body.positions, d_safe_region=[0.4, 0.5, 0.6])
-    p3 = three.build_problem(Q0, np.zeros(7), None, full, obstacle)
-    p1 = one.build_problem(Q0, np.zeros(7), None, full, obstacle)
+    p3 = three.build_problem(three.state_at(make_tick(human=body)))
+    p1 = one.build_problem(one.state_at(make_tick(human=body)))
     assert p3.G.shape == (2 * 3 + 2, 7) and p1.G.shape == (2 + 2, 7)
     assert p3.row_names == (
         "human:ee:arms", "human:ee:torso", "human:ee:head",

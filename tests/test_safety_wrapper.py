@@ -17,7 +17,7 @@ from gymnasium.utils.env_checker import check_env
 from people import STANDING
 
 import hri_gym  # noqa: F401
-from hri_gym.envs.base import ControlTick
+from hri_gym.safety.tick import ControlTick
 from hri_gym.envs.static_target_v0 import StaticTargetEnv
 from hri_gym.humans import ArrayHuman
 from hri_gym.humans.perception import PerceptionModel
@@ -25,7 +25,7 @@ from hri_gym.humans.skeleton import HEAD, N_JOINTS, REGIONS, HumanPose
 from hri_gym.policies import GoToTarget
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety import SafetyFilter
-from hri_gym.safety import filter as sf
+from hri_gym.safety import reasons
 
 ENV_IDS = ["hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"]
 FLOOR = -0.8  # the envs' default table height: people stand 0.8 m below the robot's base
@@ -72,7 +72,7 @@ def test_unwrapped_reset_starts_the_filter_afresh() -> None:
         base.step(np.zeros(3))
     base.reset(seed=1)  # a person elsewhere
     base.step(np.zeros(3))
-    assert not env.filter.report.reason.startswith(sf.HUMAN_IMPLAUSIBLE), env.filter.summary()
+    assert not env.filter.report.reason.startswith(reasons.HUMAN_IMPLAUSIBLE), env.filter.summary()
     env.close()
 
 
@@ -219,7 +219,7 @@ def test_covered_camera_stops_the_robot_and_it_resumes() -> None:
     base = env.unwrapped
     limits = base.limits
     _obs, info = env.reset(seed=0)
-    speeds, statuses, times, reasons = [], [], [], set()
+    speeds, statuses, times, seen = [], [], [], set()
     qd_at_cover = None
     for _ in range(80):
         t = info["time"]
@@ -229,10 +229,10 @@ def test_covered_camera_stops_the_robot_and_it_resumes() -> None:
         speeds.append(np.abs(base.qd).max())
         statuses.append(info["safety_filter"]["status"])
         times.append(info["time"])
-        reasons |= set(info["safety_filter"]["reasons"])
+        seen |= set(info["safety_filter"]["reasons"])
     env.close()
     times, speeds = np.array(times), np.array(speeds)
-    assert reasons == {sf.CAMERA_COVERED}
+    assert seen == {reasons.CAMERA_COVERED}
     assert speeds[times < covered[0]].min() > 0.1  # moving before
     # Stopped within the deceleration time (each joint at its acceleration limit) plus a step.
     assert qd_at_cover is not None
@@ -339,7 +339,7 @@ def test_stub_counts_stops_and_reasons_per_step() -> None:
     assert per_step[0] == (0, (), "ok")
     # Frame 3 (0.1 s) arrives at tick 50: steps 5-9 cover [0.1, 0.2) s entirely.
     for k in range(5, 10):
-        assert per_step[k] == (10, (sf.CAMERA_COVERED,), "stopped"), (k, per_step[k])
+        assert per_step[k] == (10, (reasons.CAMERA_COVERED,), "stopped"), (k, per_step[k])
     assert per_step[10] == (0, (), "ok")
     assert sum(s[0] for s in per_step) == 50
 
@@ -361,9 +361,9 @@ def test_stub_several_reasons_in_one_step_are_all_listed() -> None:
     env.reset()
     _, _, _, _, info = env.step(np.zeros(7, np.float32))
     report = info["safety_filter"]
-    assert report["reasons"] == sorted([sf.CAMERA_COVERED, sf.HUMAN_JOINTS_MISSING])
+    assert report["reasons"] == sorted([reasons.CAMERA_COVERED, reasons.HUMAN_JOINTS_MISSING])
     assert report["stopped_ticks"] == 50 - 17  # frames 1 and 2 arrive at ticks 17 and 34
-    assert report["status"] == "stopped" and report["reason"].startswith(sf.HUMAN_JOINTS_MISSING)
+    assert report["status"] == "stopped" and report["reason"].startswith(reasons.HUMAN_JOINTS_MISSING)
     assert "head" in report["reason"]
 
 
@@ -389,7 +389,8 @@ def test_stub_margin_is_the_smallest_of_the_step() -> None:
 
 
 def test_stub_solve_times_and_reset() -> None:
-    # A person inside the head zone: every tick solves a QP.
+    # A person inside the head zone, the robot at rest: every tick solves a QP, and none can
+    # push out at the rate the row asks for within the acceleration limit: all are relaxed.
     ee = ROBOT.frame_position("ee", ROBOT.q_home)
 
     def near(t: float) -> HumanPose:
@@ -399,12 +400,15 @@ def test_stub_solve_times_and_reset() -> None:
     env.reset()
     _, _, _, _, info = env.step(np.zeros(7, np.float32))
     report = info["safety_filter"]
-    assert report["status"] == "ok" and report["n_rows"] == 2 and report["active_rows"] == 1
+    assert report["status"] == "relaxed" and report["n_rows"] == 2
+    assert report["relaxed_ticks"] == report["ticks"] == 8 and report["stopped_ticks"] == 0
+    assert set(report["slack"]) == {"human:ee:head"} and report["slack_max"] > 0
     assert 0 < report["solve_time_mean"] <= report["solve_time_max"]
     assert report["margin"]["head"] < 0 and math.isnan(report["margin"]["arms"])
     _, info = env.reset()
     report = info["safety_filter"]
     assert report["ticks"] == 0 and report["stopped_ticks"] == 0 and report["reasons"] == []
+    assert report["relaxed_ticks"] == 0 and report["slack"] == {} and report["conflict"] == {}
     assert report["solve_time_mean"] == 0.0 and report["status"] == "ok" and report["reason"] == ""
     assert all(math.isnan(m) for m in report["margin"].values())
 

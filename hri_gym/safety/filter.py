@@ -218,9 +218,11 @@ class VFIFilter(GuardedController):
         limit each bound comes from)."""
         rows = []
         for i in np.flatnonzero(relaxed.slack > SLACK_TOLERANCE):
-            kind, entity, *region = problem.row_names[i].split(":")
+            # "human:<entity>:<region>" or "floor:<entity>" (the floor is its region).
+            parts = problem.row_names[i].split(":")
             rows.append({
-                "row": problem.row_names[i], "entity": entity, "region": region[0] if region else kind,
+                "row": problem.row_names[i], "entity": parts[1] if len(parts) > 1 else "",
+                "region": parts[2] if len(parts) > 2 else parts[0],
                 "pose": int(problem.row_pose[i]), "slack": float(relaxed.slack[i]),
             })
         bounds = {

@@ -134,15 +134,18 @@ class GuardedController(ABC):
         limit (a joint past its range, or moving too fast towards it), that joint's bounds
         collapse onto the physical bound nearest to the range bound: it goes towards it as
         fast as it may, never further away."""
-        physical = self.velocity_limit.compute_bounds().intersect(
-            self.acceleration_limit.compute_bounds(qd_previous)
-        )
+        physical = self._physical(qd_previous)
         rng = self.range_limit.compute_bounds(q)
         full = JointBounds(
             np.minimum(np.maximum(rng.lower, physical.lower), physical.upper),
             np.minimum(np.maximum(rng.upper, physical.lower), physical.upper),
         )
         return physical, full
+
+    def _physical(self, qd_previous: np.ndarray) -> JointBounds:
+        return self.velocity_limit.compute_bounds().intersect(
+            self.acceleration_limit.compute_bounds(qd_previous)
+        )
 
     def stop(self, bounds: JointBounds, reason: str) -> np.ndarray:
         """The stop command within ``bounds``, with ``reason`` in the report."""
@@ -155,10 +158,8 @@ class GuardedController(ABC):
             self.reset()
         self._last_tick_time = tick.time
         self.report.clear()
-        prev = np.asarray(tick.qd_previous, dtype=float)
-        if not np.isfinite(prev).all():
-            prev = np.zeros(N_ARM)
-        physical, _ = self.bounds(np.zeros(N_ARM), prev)
+        prev = _previous(tick)
+        physical = self._physical(prev)
         try:
             self.person.see(tick.human)
             reason = self._check(tick, prev)
@@ -172,6 +173,18 @@ class GuardedController(ABC):
             return np.minimum(np.maximum(qd, full.lower), full.upper)
         except Exception as err:  # the control loop must never raise: stop instead
             return self.stop(physical, f"{FILTER_ERROR}: {type(err).__name__}: {err}")
+
+    def state_at(self, tick: ControlTick) -> TickState:
+        """The state :meth:`decide` gets at ``tick`` (to inspect a controller's problem).
+
+        Raises:
+            ValueError: with the reason, where a check would stop the robot.
+        """
+        self.person.see(tick.human)
+        reason = self._check(tick, _previous(tick))
+        if reason:
+            raise ValueError(f"the guard would stop the robot at this tick: {reason}")
+        return self.state
 
     def _check(self, tick: ControlTick, prev: np.ndarray) -> str:
         """Fill :attr:`state`; the reason to stop, or ""."""
@@ -194,14 +207,33 @@ class GuardedController(ABC):
             return reason or NO_HUMAN_DATA
         if obstacle.missing[self.active].any():
             return HUMAN_JOINTS_MISSING
+        self._locate(obstacle)
+        return ""
+
+    def _locate(self, obstacle: SkeletonObstacle) -> None:
+        """The entities' kinematics at ``state.q`` and the person's closest places to them."""
+        s = self.state
         s.obstacle = obstacle
-        self.robot.forward(q)
+        self.robot.forward(s.q)
         for i, name in enumerate(self.entities):
             s.positions[i] = self.robot.frame_position(name)
             s.jacobians[i] = self.robot.frame_jacobian(name)
         s.critical = obstacle.query(s.positions)
         self.report.margin[:] = np.where(self.active, s.critical.margin.min(axis=0), np.nan)
-        return ""
+
+    def prepare(
+        self, q: np.ndarray, qd_previous: np.ndarray, nominal: np.ndarray,
+        v_nominal: np.ndarray | None, obstacle: SkeletonObstacle,
+    ) -> TickState:
+        """The state for a given robot state, command and person, without the guard's checks
+        (for benchmarks and tests that build the problem directly)."""
+        s = self.state
+        s.q, s.qd_previous = np.asarray(q, dtype=float), np.asarray(qd_previous, dtype=float)
+        s.physical, s.full = self.bounds(s.q, s.qd_previous)
+        s.nominal = np.asarray(nominal, dtype=float)
+        s.v_nominal = None if v_nominal is None else np.asarray(v_nominal, dtype=float)
+        self._locate(obstacle)
+        return s
 
     @abstractmethod
     def decide(self, state: TickState) -> np.ndarray:
@@ -211,3 +243,9 @@ class GuardedController(ABC):
     def summary(self) -> dict[str, Any]:
         """The last tick's report as plain values."""
         return self.report.summary()
+
+
+def _previous(tick: ControlTick) -> np.ndarray:
+    """The previous command, or rest when it is not finite (the bounds stay usable)."""
+    prev = np.asarray(tick.qd_previous, dtype=float)
+    return prev if prev.shape == (N_ARM,) and np.isfinite(prev).all() else np.zeros(N_ARM)
