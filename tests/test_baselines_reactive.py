@@ -26,13 +26,13 @@ from baselines import (
     repulsion,
     wrap,
 )
-from hri_gym.safety.tick import ControlTick
 from hri_gym.envs.static_target_v0 import StaticTargetEnv
 from hri_gym.humans import ArrayHuman
 from hri_gym.humans.skeleton import HEAD, N_JOINTS, HumanPose
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety import reasons
 from hri_gym.safety.qp import stop_command
+from hri_gym.safety.tick import ControlTick
 
 ROBOT = RobotModel.panda()
 Q = ROBOT.q_home.copy()

@@ -18,13 +18,20 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from people import STANDING, walking_person
 
-from hri_gym.safety.tick import ControlTick
 from hri_gym.geometry import SkeletonObstacle
 from hri_gym.humans.prediction import ZeroVelocityPredictor
 from hri_gym.humans.skeleton import HEAD, L_SHOULDER, N_JOINTS, R_SHOULDER, TORSO, HumanPose
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety import BACKENDS, FilterConfig, FilterProblem, QPSolver, VFIFilter, stop_command
-from hri_gym.safety import reasons
+from hri_gym.safety import (
+    BACKENDS,
+    FilterConfig,
+    FilterProblem,
+    QPSolver,
+    VFIFilter,
+    reasons,
+    stop_command,
+)
+from hri_gym.safety.tick import ControlTick
 
 ROBOT = RobotModel.panda()
 LIM = ROBOT.limits
@@ -643,7 +650,7 @@ def _human(draw) -> HumanPose | None:
     return HumanPose(body, valid)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     q=_Q, prev=_QD_PREV, nominal=_NOMINAL, v=_V, humans=st.lists(_human(), min_size=1, max_size=3),
     config=st.sampled_from(
@@ -653,6 +660,9 @@ def _human(draw) -> HumanPose | None:
             {"jacobians": 1, "entities": ("ee", "joint6")},
             {"use_zeta": True, "entities": ("ee", "joint5", "hand")},
             {"objective": "thesis", "d_safe": {"arms": 1.0, "torso": 1.0, "head": 1.0}},
+            {"on_infeasible": "stop", "entities": ("ee", "joint6", "joint5")},
+            {"on_infeasible": "stop", "jacobians": 1, "solver": "daqp"},
+            {"solver": "daqp", "entities": ("ee", "joint6", "panda_link4"), "d_safe": {"arms": 0.6, "torso": 0.8, "head": 1.0}},
         ]
     ),
 )

@@ -17,15 +17,14 @@ from gymnasium.utils.env_checker import check_env
 from people import STANDING
 
 import hri_gym  # noqa: F401
-from hri_gym.safety.tick import ControlTick
 from hri_gym.envs.static_target_v0 import StaticTargetEnv
 from hri_gym.humans import ArrayHuman
 from hri_gym.humans.perception import PerceptionModel
 from hri_gym.humans.skeleton import HEAD, N_JOINTS, REGIONS, HumanPose
 from hri_gym.policies import GoToTarget
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety import SafetyFilter
-from hri_gym.safety import reasons
+from hri_gym.safety import SafetyFilter, reasons
+from hri_gym.safety.tick import ControlTick
 
 ENV_IDS = ["hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"]
 FLOOR = -0.8  # the envs' default table height: people stand 0.8 m below the robot's base
@@ -450,3 +449,38 @@ def test_close_removes_the_filter() -> None:
     assert stub.action_filter is not None
     env.close()
     assert stub.action_filter is None
+
+
+@pytest.mark.parametrize("env_id", ["hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"])
+def test_a_seeded_episode_is_the_same_whatever_ran_before(env_id) -> None:
+    """reset() gives the same episode as a fresh wrapper, with other episodes in between: no
+    solver state (piqp's factorisation) leaks across episodes."""
+    from hri_gym.humans.prediction import ConstantVelocityPredictor
+
+    def make() -> SafetyFilter:
+        return SafetyFilter(gym.make(env_id, human="approach_stay_leave" if "Static" in env_id else "beside_path"),
+                            predictor=ConstantVelocityPredictor())
+
+    def episode(env: SafetyFilter, seed: int, steps: int = 40) -> tuple[np.ndarray, list]:
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        out, reports = [obs], []
+        for _ in range(steps):
+            obs, reward, _, _, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+            out.append(np.append(obs, reward))
+            sf = info["safety_filter"]
+            reports.append((sf["status"], sf["stopped_ticks"], sf["relaxed_ticks"], sf["active_rows"]))
+        return np.concatenate(out), reports
+
+    env = make()
+    first, first_reports = episode(env, seed=3)
+    episode(env, seed=8)
+    episode(env, seed=11, steps=25)
+    again, again_reports = episode(env, seed=3)
+    env.close()
+    fresh_env = make()
+    fresh, fresh_reports = episode(fresh_env, seed=3)
+    fresh_env.close()
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_array_equal(first, fresh)
+    assert first_reports == again_reports == fresh_reports

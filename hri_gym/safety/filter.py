@@ -230,7 +230,7 @@ class VFIFilter(GuardedController):
             "range": self.range_limit.compute(state),
         }
         limits = []
-        x, tol = relaxed.x, 1e-9
+        x, tol = relaxed.x, 1e-7  # an interior-point solution meets a bound to ~1e-8
         for j in range(x.shape[0]):
             for side, value in (("lower", problem.lower[j]), ("upper", problem.upper[j])):
                 if abs(x[j] - value) <= tol:
