@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from hri_gym.envs.base import ControlTick
+from hri_gym.safety.tick import ControlTick
 from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.humans.scripted import ScriptedHuman
 from hri_gym.robot.model import RobotModel

@@ -23,6 +23,8 @@ entities unless the name says ``<entity>``):
   :data:`ENGAGED` m), per second of episode: the thesis's "jitter" (6.3.2).
 - ``stop_fraction``: stopped control ticks / all ticks; ``stop_time`` (s); ``stop_events``:
   runs of steps with a stopped tick; ``stop_reasons``: ``"reason:steps;..."``.
+- ``relax_fraction``: control ticks sent from the VFI filter's relaxed problem (its hard QP
+  had no solution; ``on_infeasible="relax"``) / all ticks.
 - ``target_error_mean`` / ``target_error_final`` (m); ``cycles`` (places completed),
   ``cycle_time`` (s, mean time between places, the first from the start; NaN without places),
   ``path_length`` (m, end-effector), ``waiting_time`` (s: slower than :data:`WAIT_SPEED` while
@@ -79,6 +81,7 @@ class Trajectory:
         ee: ``(T, 3)`` end-effector position (m).
         collision: ``(T,)`` robot-human contact during the step.
         stopped_ticks, ticks: ``(T,)`` control ticks stopped / run in the step (0 without filter).
+        relaxed_ticks: ``(T,)`` control ticks sent from the relaxed problem, or None.
         reasons: per step, the stop reasons seen.
         target_error: ``(T,)`` m, or None.
         places: ``(T,)`` places completed so far (pick-and-place), or None.
@@ -94,6 +97,7 @@ class Trajectory:
     collision: np.ndarray | None = None
     stopped_ticks: np.ndarray | None = None
     ticks: np.ndarray | None = None
+    relaxed_ticks: np.ndarray | None = None
     reasons: list[list[str]] = field(default_factory=list)
     target_error: np.ndarray | None = None
     places: np.ndarray | None = None
@@ -230,6 +234,8 @@ def compute(traj: Trajectory) -> dict[str, float | str]:
     num["stop_fraction"] = float(stopped.sum() / total_ticks) if total_ticks else 0.0
     num["stop_time"] = float(stopped.sum() * (duration / total_ticks)) if total_ticks else 0.0
     num["stop_events"] = float(len(_runs(stopped > 0)))
+    relaxed = 0.0 if traj.relaxed_ticks is None else float(np.sum(traj.relaxed_ticks))
+    num["relax_fraction"] = relaxed / total_ticks if total_ticks else 0.0
     if traj.target_error is not None:
         err = np.asarray(traj.target_error, dtype=float)
         num["target_error_mean"] = float(np.nanmean(err))

@@ -30,9 +30,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hri_gym.safety.filter import ON_INFEASIBLE
+
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 #: Bump when a change of the runner or the metrics makes stored episodes stale.
-SUITE_VERSION = 2
+SUITE_VERSION = 3
 
 PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae")
 POLICIES = ("go_to_target", "pick_place", "agent")
@@ -66,6 +68,7 @@ CONDITION_KEYS: dict[str, Any] = {
     "jacobians": int,
     "entities": list,
     "zeta": bool,
+    "on_infeasible": str,
     "d_safe": dict,
     "scenario": str,
     "params": dict,
@@ -87,6 +90,7 @@ CONDITION_DEFAULTS: dict[str, Any] = {
     "jacobians": 3,
     "entities": ["ee"],
     "zeta": False,
+    "on_infeasible": "relax",
 }
 
 #: A scenario of recorded clips: ``params.clips`` lists them, seed ``i`` replays clip ``i mod n``
@@ -141,7 +145,8 @@ def _check_condition(where: str, cond: dict[str, Any]) -> None:
             f"{where}: predictor must be one of {PREDICTORS}; got {cond['predictor']!r}"
         )
     for key, options in (
-        ("method", METHOD_NAMES), ("policy", POLICIES), ("agent", AGENTS), ("trained_with", TRAINED_WITH)
+        ("method", METHOD_NAMES), ("policy", POLICIES), ("agent", AGENTS), ("trained_with", TRAINED_WITH),
+        ("on_infeasible", ON_INFEASIBLE),
     ):
         if key in cond and cond[key] not in options:
             raise ExperimentError(f"{where}: {key} must be one of {options}; got {cond[key]!r}")
@@ -372,6 +377,7 @@ def episode_specs(
                 "jacobians": int(s["jacobians"]),
                 "entities": list(s["entities"]),
                 "zeta": bool(s["zeta"]),
+                "on_infeasible": str(s["on_infeasible"]),
                 "d_safe": {r: float(s.get("d_safe", {}).get(r, 0.0)) for r in REGIONS}
                 if "d_safe" in s
                 else None,

@@ -217,6 +217,7 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
             jacobians=spec["jacobians"],
             entities=entities,
             zeta=spec["zeta"],
+            on_infeasible=spec["on_infeasible"],
         )
     elif method == "none":
         env = wrap(env, "none")
@@ -233,6 +234,7 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
             "ee",
             "collision",
             "stopped",
+            "relaxed",
             "ticks",
             "reasons",
             "target_error",
@@ -251,6 +253,7 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
         rows["collision"].append(bool(info["collision"]))
         sf = info["safety_filter"]
         rows["stopped"].append(int(sf["stopped_ticks"]))
+        rows["relaxed"].append(int(sf.get("relaxed_ticks", 0)))
         rows["ticks"].append(int(sf["ticks"]))
         rows["reasons"].append(list(sf["reasons"]))
         rows["target_error"].append(float(info.get("target_error", np.nan)))
@@ -278,6 +281,7 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
         ee=np.array(rows["ee"]),
         collision=np.array(rows["collision"]),
         stopped_ticks=np.array(rows["stopped"]),
+        relaxed_ticks=np.array(rows["relaxed"]),
         ticks=np.array(rows["ticks"]),
         reasons=rows["reasons"],
         target_error=np.array(rows["target_error"]),

@@ -47,6 +47,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--jacobians", type=int, choices=[1, 3], default=3, help="with --filter: rows per entity")
     run.add_argument("--entities", nargs="+", default=["ee"], help="with --filter: robot points kept away")
     run.add_argument("--zeta", action="store_true", help="with --filter: use the person's velocity")
+    run.add_argument("--on-infeasible", choices=["relax", "stop"], default="relax",
+                     help="with --filter: when the QP has no solution, relax the distance rows (default) or stop (the thesis)")
+    run.add_argument("--solver", choices=["piqp", "daqp"], default="piqp", help="with --filter: the QP backend")
 
     sub.add_parser("scenarios", help="list the scripted human scenarios")
 
@@ -134,6 +137,7 @@ def _wrap_filter(env: gym.Env, args: argparse.Namespace) -> gym.Env:
     return SafetyFilter(
         env, predictor=predictor, k_sigma=args.k_sigma, eta_d=args.eta_d,
         jacobians=args.jacobians, entities=tuple(args.entities), zeta=args.zeta,
+        on_infeasible=args.on_infeasible, solver=args.solver,
     )
 
 
