@@ -156,7 +156,7 @@ class HumanDistanceConstraint:
         self.use_zeta = bool(use_zeta)
         self._active = np.flatnonzero(self.regions)
         self._region_rows: np.ndarray | None = None
-        self._names: dict[tuple[str, ...], np.ndarray] = {}
+        self._names: dict[tuple[str, ...], tuple[np.ndarray, tuple[str, ...]]] = {}
 
     def n_rows(self, n_entities: int) -> int:
         return n_entities if self.one_jacobian else n_entities * int(self.regions.sum())
@@ -200,15 +200,18 @@ class HumanDistanceConstraint:
         d = critical.distance[entity, region]
         plane = critical.case[entity, region] == PLANE
         scale = np.where(plane, 1.0, 2.0 * np.maximum(d, self.MIN_SCALE_DISTANCE))
-        names = self._name_table(entities)[entity, region]
-        return Rows(g, h, tuple(names.tolist()), scale, critical.pose[entity, region].astype(int))
+        return Rows(g, h, self._row_names(entities, region), scale, critical.pose[entity, region].astype(int))
 
-    def _name_table(self, entities: tuple[str, ...]) -> np.ndarray:
-        table = self._names.get(entities)
-        if table is None:
+    def _row_names(self, entities: tuple[str, ...], region: np.ndarray) -> tuple[str, ...]:
+        """``"human:<entity>:<region>"`` per row; fixed with three Jacobians, so built once."""
+        cached = self._names.get(entities)
+        if cached is None:
             table = np.array([[f"human:{e}:{r}" for r in REGIONS] for e in entities], dtype=object)
-            self._names[entities] = table
-        return table
+            cached = self._names[entities] = (table, tuple(table[:, self._active].ravel().tolist()))
+        table, fixed = cached
+        if not self.one_jacobian:
+            return fixed
+        return tuple(table[np.arange(len(entities)), region].tolist())
 
     def _tiled(self, n_entities: int) -> np.ndarray:
         if self._region_rows is None or self._region_rows.shape[0] != n_entities * self._active.size:
