@@ -15,6 +15,10 @@ HUMAN_JOINTS_MISSING = "human_joints_missing"
 HUMAN_STALE = "human_stale"
 HUMAN_IMPLAUSIBLE = "human_implausible"
 
+# After the constants, as a module: plausibility.py imports HUMAN_IMPLAUSIBLE from here, and
+# either module may be imported first.
+from hri_gym.safety import plausibility  # noqa: E402
+
 
 class FrameGate:
     """Looks at each camera frame once and says whether to trust it.
@@ -22,7 +26,9 @@ class FrameGate:
     A covered camera, a lost joint, or a jump of the whole skeleton by more than ``max_jump``
     (m, mean over the joints) since the last trusted frame are distrusted; after
     ``max_rejected_frames`` jumps in a row the next frame is taken as a new track (a person
-    re-detected elsewhere, not a glitch) and :attr:`new_track` says so.
+    re-detected elsewhere, not a glitch) and :attr:`new_track` says so. Every frame, a new
+    track's first included, must also be a possible human body
+    (:func:`hri_gym.safety.plausibility.implausibility`: limb lengths, workspace, joint speed).
 
     Attributes:
         accepted: the last trusted frame (None before the first).
@@ -61,6 +67,14 @@ class FrameGate:
                 if self._rejected <= self.max_rejected_frames:
                     return f"{HUMAN_IMPLAUSIBLE}: joints moved {jump:.2f} m on average in one frame"
                 self.new_track = True
+        # A possible body only; a new track is judged without the frame it broke from.
+        previous = None if self.new_track or self.accepted is None else self.accepted
+        problem = plausibility.implausibility(
+            frame.positions, None if previous is None else previous.positions,
+            math.inf if previous is None else frame.time - previous.time)
+        if problem:
+            self.new_track = False
+            return problem
         self._rejected = 0
         return ""
 
