@@ -8,13 +8,16 @@ the head and hands. The view goes to an OpenCV window when a display exists; oth
 ``--record FILE`` saves the skeleton stream (see :mod:`hri_gym.humans.live.recording`); any
 recorded source replays it (``SkeletonStreamHuman``, or an env's ``human="<FILE>"`` when it
 ends in ``.skeleton.csv``). ``--publish ADDRESS`` publishes the ``human_pose``,
-``camera_covered`` and ``predicted_poses`` topics over ZeroMQ for an env in another process.
+``camera_covered`` and ``predicted_poses`` topics over ZeroMQ for an env in another process;
+``--subscribe ADDRESS`` watches such a stream as an env would take it in (no camera): one line a
+second with the good, malformed and flooded counts (see :mod:`hri_gym.humans.live.stream`).
 
 Examples::
 
     hri-gym live                                   # a connected RealSense, default camera pose
     hri-gym live --camera session.db3 --calibration cam.json --record person.skeleton.csv
     hri-gym live --publish tcp://127.0.0.1:5556 --predictor zero
+    hri-gym live --subscribe tcp://127.0.0.1:5556 --seconds 10
 """
 
 from __future__ import annotations
@@ -67,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="draw (and publish) the forecast motion")
     p.add_argument("--record", type=Path, default=None, help="save the skeleton stream to this file (.skeleton.csv)")
     p.add_argument("--publish", default=None, metavar="ADDRESS", help="publish the topics over ZeroMQ, e.g. tcp://127.0.0.1:5556")
+    p.add_argument("--subscribe", default=None, metavar="ADDRESS",
+                   help="watch a published stream instead (no camera): its message, malformed and flood counts")
     p.add_argument("--show", choices=["auto", "window", "folder", "none"], default="auto",
                    help="where the view goes (auto: a window when a display exists, else --out)")
     p.add_argument("--out", type=Path, default=Path("hri_gym_live"), help="folder for the video / PNG frames")
@@ -225,8 +230,30 @@ def _config(args: argparse.Namespace) -> PoseConfig:
     return PoseConfig(**kwargs)
 
 
+def _watch(args: argparse.Namespace) -> int:
+    """``--subscribe``: poll the stream as an env's control loop does, report once a second.
+    Returns 1 when a flood or malformed messages were seen, else 0."""
+    from hri_gym.humans.live.stream import PoseSubscriber
+
+    with PoseSubscriber(args.subscribe) as sub:
+        print(f"hri-gym live: watching {sub.address}")
+        start = last = time.perf_counter()
+        while args.seconds is None or time.perf_counter() - start < args.seconds:
+            sub.poll(0.001)
+            now = time.perf_counter()
+            if now - last >= 1.0:
+                last = now
+                if not args.quiet:
+                    state = "flooded" if sub.flooding else ("stale" if sub.stale() else "ok")
+                    print(f"{state:8s} {sub.summary()}")
+        print(f"hri-gym live: {sub.summary()} in {time.perf_counter() - start:.1f} s")
+        return 1 if sub.flooded_polls or sub.bad_messages else 0
+
+
 def run(args: argparse.Namespace) -> int:
     """The command's loop (start-up errors raise; see :func:`main`)."""
+    if args.subscribe:
+        return _watch(args)
     config = _config(args)
     camera_pose = default_camera_pose(args.floor_z) if args.calibration is None else load_calibration(args.calibration)
     if args.calibration is None:

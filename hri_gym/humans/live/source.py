@@ -215,7 +215,12 @@ class LiveHuman(HumanSource):
 
     @property
     def counts(self) -> dict[str, int]:
-        return dict(self.pipeline.counts) if self.pipeline is not None else {}
+        """In-process: frames by outcome; subscribed: the stream's message counters."""
+        if self.pipeline is not None:
+            return dict(self.pipeline.counts)
+        sub = self.subscriber
+        return {"messages": sub.n_messages, "bad_messages": sub.bad_messages,
+                "flooded_polls": sub.flooded_polls}
 
     def reset(self, seed: int | None = None) -> None:
         """Restart: a recording from its first frame; a live camera or stream: forget what was
@@ -314,6 +319,7 @@ class LiveHuman(HumanSource):
         try:
             if self.subscriber is not None:
                 self._poll_subscriber()
+                self.error = None  # a stream that works again is not failed for ever
             elif self.clock == "stream":
                 self._advance_stream(t)
         except Exception as err:  # never let a camera problem crash the control loop
@@ -334,6 +340,11 @@ class LiveHuman(HumanSource):
             return self._last_returned  # time does not run backwards for a live person
         self._last_t = t
         self._update(t)
+        if self.subscriber is not None and self.subscriber.flooding:
+            # More messages than a poll may take: none of them can be trusted to be current.
+            pose = self._covered_pose(t)
+            self._last_returned = pose
+            return pose
         with self._lock:
             sample = self._latest
         if sample is None:

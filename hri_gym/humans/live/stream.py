@@ -20,6 +20,16 @@ publisher's ``time.time()`` when sending).
 The subscriber converts capture times to its own clock as ``receive time - (sent - time)``, so
 the two processes' clocks need not agree. When no message has arrived for ``timeout_s``, the
 stream is stale and :attr:`PoseSubscriber.covered` is True: the safety filter stops the robot.
+
+The subscriber runs inside the control loop, so a peer must not be able to stall it or fill its
+memory: a message part over :data:`MAX_MESSAGE_BYTES` drops the connection (ZeroMQ's
+``MAXMSGSIZE``), at most :data:`RECEIVE_QUEUE` messages wait in ZeroMQ's queue (``RCVHWM``; the
+rest are dropped there), and one :meth:`PoseSubscriber.poll` takes at most
+:data:`MAX_MESSAGES_PER_POLL` messages or :data:`MAX_POLL_S` seconds. A poll that finds a
+full queue (:data:`RECEIVE_QUEUE` messages or more: some were dropped) or runs out of time is
+a flood: counted, and the stream counts as stale until ``timeout_s`` after the last flooded
+poll, so the robot stops rather than act on a stream it cannot keep up with. A camera sends
+two or three messages a frame (60-90 a second); an env polls at least once a camera frame.
 """
 
 from __future__ import annotations
@@ -39,6 +49,10 @@ from hri_gym.humans.skeleton import N_JOINTS
 
 __all__ = [
     "DEFAULT_ADDRESS",
+    "MAX_MESSAGES_PER_POLL",
+    "MAX_MESSAGE_BYTES",
+    "MAX_POLL_S",
+    "RECEIVE_QUEUE",
     "TOPIC_COVERED",
     "TOPIC_POSE",
     "TOPIC_PREDICTION",
@@ -54,6 +68,17 @@ TOPIC_POSE = b"human_pose"
 TOPIC_PREDICTION = b"predicted_poses"
 TOPIC_COVERED = b"camera_covered"
 VERSION = 1
+
+#: Largest message part the subscriber takes (bytes): a pose is about 500 bytes, a 20 s
+#: forecast at 30 Hz (two float64 ``(600, 9, 3)`` arrays) about 260 kB.
+MAX_MESSAGE_BYTES = 512 * 1024
+#: Messages ZeroMQ queues for the subscriber before dropping new ones: five camera frames. A
+#: poll that takes this many has found the queue full: a flood.
+RECEIVE_QUEUE = 16
+#: Budget of one :meth:`PoseSubscriber.poll`: at most this many messages ...
+MAX_MESSAGES_PER_POLL = 2 * RECEIVE_QUEUE
+#: ... and this many seconds (a 1 kHz control loop polls between its ticks).
+MAX_POLL_S = 0.002
 
 
 class StreamError(RuntimeError):
@@ -214,7 +239,14 @@ class PoseSubscriber:
         timeout_s: no message for this long makes the stream stale (:attr:`covered` True).
         clock: the local clock (s), ``time.monotonic`` by default.
 
-    Malformed messages are counted in :attr:`bad_messages` and ignored.
+    Malformed messages (any exception while parsing one, ``RecursionError`` included) are
+    counted in :attr:`bad_messages` and ignored. Flooded polls (see the module docstring) are
+    counted in :attr:`flooded_polls`; the stream is stale for ``timeout_s`` after each.
+
+    Attributes:
+        n_messages: good messages taken in.
+        bad_messages: malformed messages ignored.
+        flooded_polls: polls that found a full queue or ran out of time.
     """
 
     def __init__(self, address: str = DEFAULT_ADDRESS, timeout_s: float = 0.5,
@@ -228,7 +260,8 @@ class PoseSubscriber:
         self.clock = clock
         self._socket = zmq.Context.instance().socket(zmq.SUB)
         self._socket.setsockopt(zmq.LINGER, 0)
-        self._socket.setsockopt(zmq.RCVHWM, 1000)
+        self._socket.setsockopt(zmq.RCVHWM, RECEIVE_QUEUE)
+        self._socket.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
         for topic in (TOPIC_POSE, TOPIC_PREDICTION, TOPIC_COVERED):
             self._socket.setsockopt(zmq.SUBSCRIBE, topic)
         try:
@@ -245,6 +278,8 @@ class PoseSubscriber:
         self.camera_reported_covered = False
         self.bad_messages = 0
         self.n_messages = 0
+        self.flooded_polls = 0
+        self._flooded_at = -math.inf  # clock time of the last flooded poll
 
     def _local_time(self, header: dict[str, Any], key: str, received: float) -> float:
         latency = float(header["sent"]) - float(header[key])
@@ -272,34 +307,57 @@ class PoseSubscriber:
             raise ValueError(f"unknown topic {topic!r}")
 
     def poll(self, wait_s: float = 0.0) -> int:
-        """Take in every message that has arrived (waiting up to ``wait_s`` for the first);
-        returns how many were good."""
-        n = 0
+        """Take in the messages that have arrived (waiting up to ``wait_s`` for the first), at
+        most :data:`MAX_MESSAGES_PER_POLL` of them or for :data:`MAX_POLL_S` seconds; returns
+        how many were good."""
         timeout_ms = max(int(wait_s * 1000), 0)
-        while True:
-            if not self._poller.poll(timeout_ms):
-                break
-            timeout_ms = 0
+        if not self._poller.poll(timeout_ms):
+            return 0
+        zmq = self._zmq
+        deadline = time.perf_counter() + MAX_POLL_S
+        good = taken = 0
+        out_of_time = False
+        while taken < MAX_MESSAGES_PER_POLL:
             try:
-                parts = self._socket.recv_multipart(flags=self._zmq.NOBLOCK)
-            except self._zmq.Again:
+                parts = self._socket.recv_multipart(flags=zmq.NOBLOCK)
+            except zmq.Again:
                 break
+            taken += 1
             received = self.clock()
             try:
                 self._handle(parts, received)
-            except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+            except Exception:  # any malformed message, RecursionError of deep JSON included
                 self.bad_messages += 1
-                continue
-            self.last_message_at = received
-            self.n_messages += 1
-            n += 1
-        return n
+            else:
+                self.last_message_at = received
+                self.n_messages += 1
+                good += 1
+            if time.perf_counter() > deadline:
+                out_of_time = True
+                break
+        if taken >= RECEIVE_QUEUE or out_of_time:
+            self.flooded_polls += 1
+            self._flooded_at = self.clock()
+        return good
+
+    @property
+    def flooding(self) -> bool:
+        """A poll within the last ``timeout_s`` was flooded."""
+        return self.clock() - self._flooded_at <= self.timeout_s
 
     def stale(self, now: float | None = None) -> bool:
-        """No good message within ``timeout_s`` (counting from start-up before the first)."""
+        """No good message within ``timeout_s`` (counting from start-up before the first), or a
+        flooded poll within it."""
         t = self.clock() if now is None else now
+        if t - self._flooded_at <= self.timeout_s:
+            return True
         last = self.started_at if self.last_message_at is None else self.last_message_at
         return t - last > self.timeout_s
+
+    def summary(self) -> str:
+        """The counters in one line, e.g. ``"120 good, 3 bad, 0 flooded polls"``."""
+        text = f"{self.n_messages} good, {self.bad_messages} bad, {self.flooded_polls} flooded polls"
+        return text + (" (flooding now)" if self.flooding else "")
 
     @property
     def covered(self) -> bool:

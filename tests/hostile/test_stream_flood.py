@@ -1,0 +1,217 @@
+"""A hostile or broken peer on the ZeroMQ stream: floods, huge and deeply nested messages.
+
+The flood runs in a real second process (multiprocessing, spawned) on loopback only."""
+
+import json
+import multiprocessing as mp
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+zmq = pytest.importorskip("zmq", reason="pyzmq (the live extra) is not installed")
+
+import hri_gym  # noqa: E402, F401  (registers the envs)
+from hri_gym.humans.live.source import LiveHuman  # noqa: E402
+from hri_gym.humans.live.stream import (  # noqa: E402
+    MAX_MESSAGE_BYTES,
+    MAX_MESSAGES_PER_POLL,
+    TOPIC_COVERED,
+    TOPIC_POSE,
+    PosePublisher,
+    PoseSubscriber,
+)
+from hri_gym.humans.skeleton import N_JOINTS  # noqa: E402
+from hri_gym.safety.frames import CAMERA_COVERED  # noqa: E402
+from hri_gym.safety.wrapper import SafetyFilter  # noqa: E402
+
+# A person 1.2 m in front of the robot base, standing on the envs' floor (z = -0.8).
+PERSON = np.array([
+    [1.2, 0.0, 0.35], [1.2, 0.0, 0.60], [1.2, 0.0, 0.82], [1.2, -0.16, 0.60], [1.2, 0.16, 0.60],
+    [1.2, -0.18, 0.34], [1.2, 0.18, 0.34], [1.2, -0.19, 0.06], [1.2, 0.19, 0.06],
+])
+CALM_S, FLOOD_S = 2.0, 4.0
+
+
+def _flooder(queue, start_flood, stop) -> None:
+    """Second process: a camera publishing a person at 30 Hz; on ``start_flood`` also small
+    garbage on the subscribed topics as fast as it can, for FLOOD_S seconds."""
+    pub = PosePublisher("tcp://127.0.0.1:*")
+    queue.put(pub.address)
+    raw = pub._socket  # the same socket: what a hostile peer bound to the port would send
+    garbage = [TOPIC_POSE, b"{not json"]
+    next_frame = time.monotonic()
+    sent = 0
+    flood_until = None
+    while not stop.is_set():
+        now = time.monotonic()
+        if now >= next_frame:
+            pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
+            next_frame += 1 / 30
+        if flood_until is None and start_flood.is_set():
+            flood_until = now + FLOOD_S
+        if flood_until is not None and now < flood_until:
+            for _ in range(100):
+                try:
+                    raw.send_multipart(garbage, flags=zmq.NOBLOCK)
+                    sent += 1
+                except zmq.Again:
+                    break
+        else:
+            time.sleep(0.001)
+    queue.put(sent)
+    pub.close()
+
+
+@pytest.fixture
+def flooder():
+    ctx = mp.get_context("spawn")
+    queue, start_flood, stop = ctx.Queue(), ctx.Event(), ctx.Event()
+    proc = ctx.Process(target=_flooder, args=(queue, start_flood, stop), daemon=True)
+    proc.start()
+    try:
+        address = queue.get(timeout=60)
+        yield address, start_flood, stop, queue
+    finally:
+        stop.set()
+        proc.join(timeout=10)
+        if proc.is_alive():
+            proc.kill()
+
+
+def test_a_flood_from_another_process_never_stalls_a_step_and_stops_the_robot(flooder):
+    address, start_flood, stop, queue = flooder
+    env = SafetyFilter(gym.make("hri_gym/StaticTarget-v0", human=address))
+    try:
+        env.reset(seed=0)
+        live = env.unwrapped.human
+        assert isinstance(live, LiveHuman)
+        action = np.zeros(env.action_space.shape)
+        deadline = time.monotonic() + 20
+        while True:  # the calm stream reaches the robot: it is free to move
+            _, _, _, _, info = env.step(action)
+            if info["safety_filter"]["status"] == "ok":
+                break
+            assert time.monotonic() < deadline, f"no calm frame reached the filter: {info['safety_filter']}"
+        start_flood.set()
+        durations, stopped, reasons = [], [], set()
+        end = time.monotonic() + FLOOD_S
+        while time.monotonic() < end:
+            t0 = time.perf_counter()
+            _, _, _, _, info = env.step(action)
+            durations.append(time.perf_counter() - t0)
+            if live.subscriber.flooded_polls:  # from the first flooded poll on
+                stopped.append(info["safety_filter"]["status"] == "stopped")
+                reasons.add(info["safety_filter"]["reason"].split(":")[0])
+        counts = live.counts
+    finally:
+        stop.set()
+        env.close()
+    sent = queue.get(timeout=10)
+    assert sent > 10_000, f"the second process sent only {sent} garbage messages"
+    assert max(durations) < 0.25, f"slowest env.step {max(durations):.3f} s during the flood"
+    assert counts["flooded_polls"] > 0 and counts["bad_messages"] > 0, counts
+    assert len(stopped) > 0.9 * len(durations), "the flood was seen too late"
+    # Stopped on every step after the flood was first seen, with the stale-stream reason.
+    assert all(stopped), f"moved on {stopped.count(False)} of {len(stopped)} flooded steps"
+    assert reasons == {CAMERA_COVERED}, reasons
+
+
+def _pub_sub(clock=time.monotonic):
+    pub = PosePublisher("tcp://127.0.0.1:*")
+    sub = PoseSubscriber(pub.address, timeout_s=0.5, clock=clock)
+    deadline = time.monotonic() + 5
+    while sub.latest_pose is None:
+        assert time.monotonic() < deadline
+        pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
+        sub.poll(0.02)
+    return pub, sub
+
+
+def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
+    offset = [0.0]
+    pub, sub = _pub_sub(lambda: time.monotonic() + offset[0])
+    try:
+        for _ in range(200):  # queued faster than read
+            pub._socket.send_multipart([TOPIC_COVERED, b"[]"])
+        time.sleep(0.2)
+        before = sub.bad_messages
+        sub.poll(0.0)
+        assert 1 <= sub.bad_messages - before <= MAX_MESSAGES_PER_POLL
+        assert sub.flooding and sub.flooded_polls == 1 and sub.stale() and sub.covered
+        assert "1 flooded polls (flooding now)" in sub.summary()
+        for _ in range(50):  # the queue drains
+            sub.poll(0.0)
+        assert sub.flooding, "stale for timeout_s after the last flooded poll"
+        offset[0] += 0.6
+        pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
+        time.sleep(0.05)
+        assert sub.poll(0.0) == 2  # camera_covered and human_pose
+        assert not sub.flooding and not sub.stale() and sub.flooded_polls >= 1
+    finally:
+        sub.close()
+        pub.close()
+
+
+def test_deeply_nested_json_is_one_bad_message_and_the_error_does_not_stick():
+    pub = PosePublisher("tcp://127.0.0.1:*")
+    live = LiveHuman.subscribe(pub.address, timeout_s=0.5)
+    sub = live.subscriber
+    try:
+        deadline = time.monotonic() + 5
+        while sub.latest_pose is None:
+            assert time.monotonic() < deadline
+            pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
+            live.observe(0.0)
+            time.sleep(0.02)
+        before = sub.bad_messages
+        nested = b"[" * 100_000 + b"]" * 100_000
+        with pytest.raises(RecursionError):
+            json.loads(nested)  # what the probe sent
+        pub._socket.send_multipart([TOPIC_POSE, nested])
+        deadline = time.monotonic() + 5
+        while sub.bad_messages == before:
+            assert time.monotonic() < deadline
+            live.observe(0.0)
+            time.sleep(0.01)
+        assert sub.bad_messages == before + 1
+        assert live.error is None
+        live.subscriber.poll = _raise_once(live.subscriber.poll)  # a socket failure, once
+        live.observe(0.1)
+        assert isinstance(live.error, OSError)
+        pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
+        time.sleep(0.05)
+        pose = live.observe(0.2)
+        assert live.error is None and pose.valid.all()
+    finally:
+        live.close()
+        pub.close()
+
+
+def _raise_once(poll):
+    state = {"raised": False}
+
+    def wrapper(*args, **kwargs):
+        if not state["raised"]:
+            state["raised"] = True
+            raise OSError("socket failed")
+        return poll(*args, **kwargs)
+
+    return wrapper
+
+
+def test_a_message_over_the_size_limit_is_refused_by_zeromq():
+    pub, sub = _pub_sub()
+    try:
+        assert sub._socket.getsockopt(zmq.MAXMSGSIZE) == MAX_MESSAGE_BYTES
+        assert sub._socket.getsockopt(zmq.RCVHWM) <= 100
+        seq = sub.latest_pose.seq
+        pub._socket.send_multipart([TOPIC_POSE, b"x" * (MAX_MESSAGE_BYTES + 1)])
+        for _ in range(20):
+            sub.poll(0.01)
+        # Never parsed (the connection was dropped instead), and nothing else happened.
+        assert sub.bad_messages == 0 and sub.latest_pose.seq == seq
+    finally:
+        sub.close()
+        pub.close()
