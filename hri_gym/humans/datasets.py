@@ -32,6 +32,7 @@ from hri_gym.humans.skeleton import (
     check_positions,
     masked_readonly,
 )
+from hri_gym.humans.timeline import SkippedLines, check_frames, check_gap, check_rate
 
 __all__ = [
     "DATASETS",
@@ -184,18 +185,20 @@ class Recording:
 
 
 def _resample(
-    times: np.ndarray, positions: np.ndarray, valid: np.ndarray, rate_hz: float
+    times: np.ndarray, positions: np.ndarray, valid: np.ndarray, rate_hz: float,
+    where: str | os.PathLike[str] = "recording",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Linearly interpolate samples at strictly increasing ``times`` (s) onto ``k / rate_hz``.
 
     ``positions`` is ``(N, J, 3)``, ``valid`` ``(N, J)``. The output clock starts at ``times[0]``
     and ends at or before ``times[-1]``. An output sample is valid only if the source samples it
     interpolates between are valid (only the one it falls on, when it falls on a source sample).
+    Raises ValueError (naming ``where``) for a rate outside 1-1000 Hz or more than
+    :data:`~hri_gym.humans.timeline.MAX_FRAMES` output frames, before allocating them.
     """
-    if not (math.isfinite(rate_hz) and rate_hz > 0):
-        raise ValueError(f"rate_hz must be a positive finite number; got {rate_hz!r}")
+    rate_hz = check_rate(rate_hz, f"{where}: rate_hz")
     t = times - times[0]
-    n_out = math.floor(t[-1] * rate_hz + 1e-6) + 1
+    n_out = check_frames(where, float(t[-1]), rate_hz)
     grid = np.arange(n_out) / rate_hz
     if len(t) == 1:
         return positions[:1].copy(), valid[:1].copy()
@@ -242,6 +245,15 @@ def _clip_name(dataset: str, path: Path) -> str:
     return f"{dataset}/{path.parent.name}/{path.stem}"
 
 
+def _buetepage_problem(parts: list[str], dt_ok: bool) -> str:
+    """Why a Bütepage line was skipped (for the warning)."""
+    if len(parts) != _BUETEPAGE_FIELDS:
+        return f"{len(parts)} numbers, not {_BUETEPAGE_FIELDS}"
+    if not dt_ok:
+        return f"dt {parts[0]!r} is not a positive number"
+    return "a joint count other than 8, or a number that does not parse or is not finite"
+
+
 def load_buetepage(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_HZ) -> Recording:
     """Load one Bütepage person-stream (``<action>/pair_<P>_rec_<R>_user_<U>.txt``).
 
@@ -254,8 +266,11 @@ def load_buetepage(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_H
     cumulative ``dt`` clock (first frame at t = 0) onto a uniform ``rate_hz`` clock.
 
     Blank lines are ignored. Malformed lines (wrong count, ``n != 8``, non-numeric or non-finite
-    numbers, ``dt <= 0``) are skipped and counted in ``skipped_lines``; when only the joints of a
-    line are unreadable but its ``dt`` is, the clock still advances by that ``dt``.
+    numbers, ``dt <= 0``) are skipped, counted in
+    ``skipped_lines`` and reported in a :class:`~hri_gym.humans.timeline.SkippedLinesWarning`;
+    when only the joints of a line are unreadable but its ``dt`` is, the clock still advances by
+    that ``dt``. A ``dt`` over :data:`~hri_gym.humans.timeline.MAX_GAP_S` is an error (checked
+    before anything is allocated), as is a ``rate_hz`` outside 1-1000 Hz.
 
     Args:
         path: the ``.txt`` file.
@@ -265,24 +280,31 @@ def load_buetepage(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_H
         A :class:`Recording` with every joint valid, ``positions`` ``(T, 9, 3)`` metres.
 
     Raises:
-        ValueError: when the file holds no usable frame.
+        ValueError: when the file holds no usable frame, or its clock is out of bounds (the
+            message names the line).
         OSError: when the file cannot be read.
     """
     p = Path(path)
+    rate_hz = check_rate(rate_hz, "rate_hz")
     times: list[float] = []
     frames: list[list[float]] = []
-    skipped = 0
+    skipped = SkippedLines()
+    n_data = 0
     clock = 0.0
+    last_line = 0  # the line of the last frame taken (or of the last readable dt after it)
     with open(p, encoding="utf-8", errors="replace") as fh:
-        for line in fh:
+        for number, line in enumerate(fh, start=1):
             parts = line.split()
             if not parts:
                 continue
+            n_data += 1
             try:
                 dt = float(parts[0])
             except ValueError:
                 dt = math.nan
             dt_ok = math.isfinite(dt) and dt > 0
+            if dt_ok and frames:
+                check_gap(p, number, dt, last_line)
             values: list[float] | None = None
             if len(parts) == _BUETEPAGE_FIELDS:
                 try:
@@ -295,19 +317,22 @@ def load_buetepage(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_H
                 or values[1] != _BUETEPAGE_JOINTS
                 or not all(math.isfinite(v) for v in values)
             ):
-                skipped += 1
+                skipped.skip(number, _buetepage_problem(parts, dt_ok))
                 if dt_ok and frames:
                     clock += dt
+                    last_line = number
                 continue
             if frames:
                 clock += dt
+            last_line = number
             times.append(clock)
             frames.append(values[2:])
     if not frames:
         raise ValueError(
             f"{p}: no usable frame in the Bütepage file (expected lines of {_BUETEPAGE_FIELDS} "
-            f"numbers 'dt n x0 y0 z0 ... x7 y7 z7'; skipped {skipped} malformed lines)"
+            f"numbers 'dt n x0 y0 z0 ... x7 y7 z7'; skipped {skipped.count} malformed lines)"
         )
+    skipped.warn(p, n_data)
     raw = np.asarray(frames).reshape(-1, _BUETEPAGE_JOINTS, 3) / 1000.0
     # Mirrored sensor frame (x sideways, y up, z depth) -> right-handed z-up: X = z, Y = -x, Z = y.
     world = np.stack([raw[..., 2], -raw[..., 0], raw[..., 1]], axis=-1)
@@ -316,14 +341,14 @@ def load_buetepage(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_H
         pos[:, joint] = world[:, src]
     pos[:, NECK] = 0.5 * (world[:, 2] + world[:, 3])
     valid = np.ones(pos.shape[:2], dtype=bool)
-    out, out_valid = _resample(np.asarray(times), pos, valid, rate_hz)
+    out, out_valid = _resample(np.asarray(times), pos, valid, rate_hz, p)
     return Recording(
         name=_clip_name("buetepage", p),
         positions=out,
         valid=out_valid,
         rate_hz=rate_hz,
         path=p,
-        skipped_lines=skipped,
+        skipped_lines=skipped.count,
         dataset="buetepage",
     )
 
@@ -401,7 +426,9 @@ def load_vicon(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_HZ) -
     Empty cells (the object was not seen) and ``NaN`` cells are missing: masked, never zero. A
     derived point is valid only when all its inputs are. Lines with the wrong number of fields,
     a non-numeric or infinite position or frame number, or a frame number that does not increase
-    are skipped and counted. The source clock is ``(Frame - first Frame) / frame rate``; it is
+    are skipped, counted and reported in a :class:`~hri_gym.humans.timeline.SkippedLinesWarning`.
+    A frame rate (line 2, or ``rate_hz``) outside 1-1000 Hz, or two frames more than
+    :data:`~hri_gym.humans.timeline.MAX_GAP_S` apart, is an error naming the line. The source clock is ``(Frame - first Frame) / frame rate``; it is
     resampled linearly to ``rate_hz``, and a resampled sample is valid only if the source samples
     it lies between are valid.
 
@@ -426,12 +453,14 @@ def load_vicon(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_HZ) -
             f"{p}: not a Vicon CSV export: expected 5 header lines (Objects, frame rate, object "
             f"names, column names, units); the file has {len(lines)} lines"
         )
+    rate_hz = check_rate(rate_hz, "rate_hz")
     try:
         src_rate = float(lines[1].split(",")[0])
     except ValueError:
         src_rate = math.nan
     if not (math.isfinite(src_rate) and src_rate > 0):
         raise ValueError(f"{p}: line 2 must hold the frame rate in Hz; got {lines[1]!r}")
+    check_rate(src_rate, f"{p}, line 2")
     names = lines[2].split(",")
     columns = lines[3].split(",")
     n_cols = len(columns)
@@ -448,13 +477,16 @@ def load_vicon(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_HZ) -
 
     frame_numbers: list[float] = []
     rows: list[list[float]] = []
-    skipped = 0
-    for line in lines[5:]:
+    skipped = SkippedLines()
+    n_data = 0
+    last_line = 0
+    for number, line in enumerate(lines[5:], start=6):
         if not line.strip():
             continue
+        n_data += 1
         cells = line.split(",")
         if len(cells) < n_cols or any(c.strip() for c in cells[n_cols:]):
-            skipped += 1
+            skipped.skip(number, f"{len(cells)} fields, not {n_cols}")
             continue
         try:
             values: list[float] = []
@@ -466,19 +498,24 @@ def load_vicon(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_HZ) -
                         raise ValueError(text)
                     values.append(v)
             frame = float(cells[frame_col]) if frame_col is not None else float(len(rows))
-        except ValueError:
-            skipped += 1
+        except ValueError as err:
+            skipped.skip(number, f"a value that does not parse or is infinite ({err})")
             continue
         if not math.isfinite(frame) or (frame_numbers and frame <= frame_numbers[-1]):
-            skipped += 1
+            skipped.skip(number, f"frame number {cells[frame_col] if frame_col is not None else ''!s} "
+                         "is not after the last one")
             continue
+        if frame_numbers:
+            check_gap(p, number, (frame - frame_numbers[-1]) / src_rate, last_line)
+        last_line = number
         frame_numbers.append(frame)
         rows.append(values)
     if not rows:
         raise ValueError(
-            f"{p}: no usable frame in the Vicon CSV (skipped {skipped} malformed lines after the "
+            f"{p}: no usable frame in the Vicon CSV (skipped {skipped.count} malformed lines after the "
             "5 header lines)"
         )
+    skipped.warn(p, n_data)
     data = np.asarray(rows).reshape(len(rows), len(used), 3) / 1000.0
     obj_pos = {obj: data[:, k] for k, obj in enumerate(used)}
     obj_ok = {obj: np.isfinite(v).all(axis=-1) for obj, v in obj_pos.items()}
@@ -502,14 +539,14 @@ def load_vicon(path: str | os.PathLike[str], rate_hz: float = DEFAULT_RATE_HZ) -
         valid[:, NECK] |= use_collar
     pos[~valid] = np.nan
     t = (np.asarray(frame_numbers) - frame_numbers[0]) / src_rate
-    out, out_valid = _resample(t, pos, valid, rate_hz)
+    out, out_valid = _resample(t, pos, valid, rate_hz, p)
     return Recording(
         name=_clip_name("thumm", p),
         positions=out,
         valid=out_valid,
         rate_hz=rate_hz,
         path=p,
-        skipped_lines=skipped,
+        skipped_lines=skipped.count,
         dataset="thumm",
     )
 

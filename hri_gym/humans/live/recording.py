@@ -17,8 +17,8 @@ frames arrive (a crash loses at most the last lines)::
 * 27 coordinates, the 9 joints in :data:`~hri_gym.humans.skeleton.JOINT_NAMES` order, in metres
   in the robot's world frame; an empty field (or ``nan``) marks a joint that was not observed.
 
-Lines starting with ``#`` are comments. :func:`load_skeleton_stream` reads a file (skipping and
-counting malformed lines); :meth:`SkeletonStream.to_recording` puts it on a uniform clock as a
+Lines starting with ``#`` are comments. :func:`load_skeleton_stream` reads a file (skipping,
+counting and reporting malformed lines; refusing a clock or rate out of bounds); :meth:`SkeletonStream.to_recording` puts it on a uniform clock as a
 :class:`~hri_gym.humans.datasets.Recording` any recorded source can replay;
 :class:`SkeletonStreamHuman` replays it in the world frame it was recorded in, covered frames
 included. Only numpy is needed.
@@ -39,6 +39,7 @@ import numpy.typing as npt
 from hri_gym.humans.datasets import Recording
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose
 from hri_gym.humans.source import ArrayHuman
+from hri_gym.humans.timeline import SkippedLines, check_frames, check_gap, check_rate
 
 __all__ = [
     "FORMAT_LINE",
@@ -67,6 +68,7 @@ class SkeletonStreamWriter:
     """
 
     def __init__(self, path: str | os.PathLike[str], rate_hz: float = 30.0, flush_every: int = 30) -> None:
+        rate_hz = check_rate(rate_hz, "rate_hz")  # what the loader would refuse
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: TextIO | None = self.path.open("w", encoding="utf-8")
@@ -153,8 +155,8 @@ class SkeletonStream:
         """``(positions (T, 9, 3), valid (T, 9), covered (T,))`` on the clock ``k / rate_hz``:
         each slot takes the nearest recorded frame within half a period; a slot without one
         (dropped frames) has no valid joint."""
-        rate = self.rate_hz if rate_hz is None else float(rate_hz)
-        n = math.floor(float(self.times[-1]) * rate + 1e-6) + 1
+        rate = self.rate_hz if rate_hz is None else check_rate(rate_hz, "rate_hz")
+        n = check_frames(self.path or "skeleton stream", float(self.times[-1]), rate)
         grid = np.arange(n) / rate
         idx = np.clip(np.searchsorted(self.times, grid), 0, self.n_frames - 1)
         prev = np.clip(idx - 1, 0, self.n_frames - 1)
@@ -173,65 +175,97 @@ class SkeletonStream:
                          self.path, self.skipped_lines, "live")
 
 
+def _rate_line(text: str, where: str) -> float:
+    """The ``rate_hz:`` value of a header comment line."""
+    value = text.split("rate_hz:", 1)[1].split(";")[0].strip()
+    return check_rate(value, f"{where} (the header's rate_hz)")
+
+
+def _frame(parts: list[str]) -> tuple[float, bool, np.ndarray]:
+    """``(time, covered, positions (9, 3))`` of a frame line's fields, or ValueError(why)."""
+    if len(parts) != len(COLUMNS):
+        raise ValueError(f"{len(parts)} fields, not {len(COLUMNS)}")
+    t = float(parts[0])
+    if not math.isfinite(t):
+        raise ValueError(f"time {parts[0]!r} is not finite")
+    flag = parts[1].strip()
+    if flag not in ("0", "1"):
+        raise ValueError(f"covered must be 0 or 1, not {flag!r}")
+    values = np.array([float(x) if x.strip() else np.nan for x in parts[3:]], dtype=float)
+    if np.isinf(values).any():
+        raise ValueError("an infinite coordinate")
+    return t, flag == "1", values.reshape(N_JOINTS, 3)
+
+
 def load_skeleton_stream(path: str | os.PathLike[str]) -> SkeletonStream:
     """Read a skeleton stream file.
 
+    Lines are read one at a time, and the clock is checked before anything is allocated (see
+    :mod:`hri_gym.humans.timeline`): the header's rate must lie within 1-1000 Hz, and no frame
+    may come more than :data:`~hri_gym.humans.timeline.MAX_GAP_S` after the one before.
+    Malformed lines (a wrong field count, a number that does not parse, ``covered`` other than
+    0 or 1), lines whose time is not after the last frame's, and a last line without a line end
+    (cut short by a crash while writing) are skipped, counted in ``skipped_lines`` and reported
+    in a :class:`~hri_gym.humans.timeline.SkippedLinesWarning` with their line numbers.
+
     Raises:
         FileNotFoundError: no such file. ValueError: not a skeleton stream file (the first line
-            is not :data:`FORMAT_LINE`) or no valid frame line in it.
+            is not :data:`FORMAT_LINE`), no valid frame line in it, a rate outside 1-1000 Hz or
+            a gap over ``MAX_GAP_S`` (the message names the file and the line).
     """
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"skeleton stream file {p} does not exist")
-    with p.open(encoding="utf-8", errors="replace") as f:
-        lines = f.read().splitlines()
-    if not lines or lines[0].strip() != FORMAT_LINE:
-        raise ValueError(f"{p} is not a skeleton stream file (its first line must be {FORMAT_LINE!r})")
     rate = 30.0
     times: list[float] = []
     rows: list[np.ndarray] = []
     covered: list[bool] = []
     reasons: list[str] = []
-    skipped = 0
-    for line in lines[1:]:
-        text = line.strip()
-        if not text:
-            continue
-        if text.startswith("#"):
-            if "rate_hz:" in text:
-                try:
-                    value = float(text.split("rate_hz:", 1)[1].split(";")[0])
-                    if math.isfinite(value) and value > 0:
-                        rate = value
-                except ValueError:
-                    pass
-            continue
-        if text.startswith("time,"):
-            continue
-        parts = text.split(",")
-        try:
-            if len(parts) != len(COLUMNS):
-                raise ValueError
-            t = float(parts[0])
-            values = np.array([float(x) if x.strip() else np.nan for x in parts[3:]], dtype=float)
-            if not math.isfinite(t) or (times and t <= times[-1]):
-                raise ValueError
-        except ValueError:
-            skipped += 1
-            continue
-        times.append(t)
-        rows.append(values.reshape(N_JOINTS, 3))
-        covered.append(parts[1].strip() == "1")
-        reasons.append(parts[2].strip())
+    skipped = SkippedLines()
+    n_data = 0
+    last_line = 0
+    with p.open(encoding="utf-8", errors="replace", newline="") as f:
+        first = f.readline()
+        if first.strip() != FORMAT_LINE:
+            raise ValueError(f"{p} is not a skeleton stream file (its first line must be {FORMAT_LINE!r})")
+        for number, line in enumerate(f, start=2):
+            text = line.strip()
+            if not text:
+                continue
+            if text.startswith("#"):
+                if "rate_hz:" in text:
+                    rate = _rate_line(text, f"{p}, line {number}")
+                continue
+            if text.startswith("time,"):
+                continue
+            n_data += 1
+            try:
+                if not line.endswith("\n"):
+                    raise ValueError("cut short (no line end)")
+                t, cov, values = _frame(text.split(","))
+                if times and t <= times[-1]:
+                    raise ValueError(f"time {t:g} s is not after the last frame's {times[-1]:g} s")
+            except ValueError as why:
+                skipped.skip(number, str(why) or "malformed")
+                continue
+            if times:
+                check_gap(p, number, t - times[-1], last_line)
+            last_line = number
+            times.append(t)
+            rows.append(values)
+            covered.append(cov)
+            reasons.append(text.split(",")[2].strip())
     if not times:
-        raise ValueError(f"{p} holds no frame lines ({skipped} malformed lines skipped)")
+        raise ValueError(f"{p} holds no frame lines ({skipped.count} malformed lines skipped)")
+    skipped.warn(p, n_data)
     positions = np.stack(rows)
     valid = np.isfinite(positions).all(axis=-1)
     cov = np.array(covered, dtype=bool)
     valid &= ~cov[:, None]
     positions[~valid] = np.nan
     t0 = times[0]
-    return SkeletonStream(np.array(times) - t0, positions, valid, cov, tuple(reasons), rate, p, skipped)
+    return SkeletonStream(np.array(times) - t0, positions, valid, cov, tuple(reasons), rate, p,
+                          skipped.count)
 
 
 class SkeletonStreamHuman(ArrayHuman):
