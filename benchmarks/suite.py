@@ -396,19 +396,30 @@ def execute(
         _execute_pool(specs, workers, on_result)
 
 
+def _ignore_sigint() -> None:
+    """Worker start-up: Ctrl-C is the parent's to handle (it stops the workers itself)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _execute_pool(
-    specs: list[dict[str, Any]], workers: int, on_result: Callable[[dict[str, Any]], None]
+    specs: list[dict[str, Any]], workers: int, on_result: Callable[[dict[str, Any]], None],
+    run: Callable[[dict[str, Any]], dict[str, Any]] = run_spec,
 ) -> None:
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor, as_completed, wait
     from concurrent.futures.process import BrokenProcessPool
 
     ctx = mp.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
     pending = list(specs)
     while pending:
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx)
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
+                                   initializer=_ignore_sigint)
+        futures: dict[Any, dict[str, Any]] = {}
+        delivered: set[Any] = set()
         try:
-            futures = {pool.submit(run_spec, s): s for s in pending}
+            futures = {pool.submit(run, s): s for s in pending}
             pending = []
             broken = False
             for fut in as_completed(futures):
@@ -424,10 +435,21 @@ def _execute_pool(
                     else:
                         pending.append(spec)
                     continue
+                delivered.add(fut)
                 on_result(result)
         except BaseException:
-            # Interrupted (Ctrl-C) or the parent failed: drop the queue, don't wait for it.
+            # Interrupted (Ctrl-C) or the parent failed: keep the episodes that have finished,
+            # then stop the workers now rather than after the episodes they hold.
+            processes = list(getattr(pool, "_processes", {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
+            wait([f for f in futures if f not in delivered], timeout=0.5)  # results in transit
+            for p in processes:
+                p.terminate()
+            for fut in futures:
+                if fut not in delivered and fut.done() and not fut.cancelled() and fut.exception() is None:
+                    on_result(fut.result())
+            for p in processes:
+                p.join(timeout=2.0)
             raise
         pool.shutdown(wait=True)
 

@@ -15,6 +15,17 @@ if TYPE_CHECKING:
 ENV_IDS = {"static": "hri_gym/StaticTarget-v0", "pick_place": "hri_gym/PickPlace-v0"}
 
 
+def _seed(text: str) -> int:
+    """A ``--seed``: a whole number >= 0 (what Gymnasium's ``reset`` takes)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0; got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (Gymnasium seeds are non-negative); got {value}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hri-gym",
@@ -31,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--env", choices=sorted(ENV_IDS), default="static", help="task (default: static)")
     run.add_argument("--human", default=None,
                      help="scripted scenario or recorded clip (default: the env's own; see `hri-gym scenarios`)")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seed", type=_seed, default=0, help="episode seed, a whole number >= 0")
     run.add_argument("--seconds", type=float, default=None, help="episode length (default: the registered limit)")
     run.add_argument("--out", type=Path, default=Path("hri_gym_runs"), help="output folder")
     run.add_argument("--no-video", action="store_true", help="skip rendering (much faster)")

@@ -117,6 +117,11 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
     ) -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}; got {action_mode!r}")
+        if render_mode == "human":
+            raise ValueError(
+                "render_mode='human' (a window) is not supported: use render_mode='rgb_array' and "
+                "show the frames env.render() returns, or run `hri-gym run`, which writes a video"
+            )
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
         if camera not in CAMERAS:
@@ -291,6 +296,11 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         return self._observation(), info
 
     def step(self, action: npt.ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if np.iscomplexobj(action):  # float() would silently drop the imaginary part
+            raise ValueError(
+                f"action must be real numbers; got the complex {np.asarray(action)!r}; the robot "
+                "was not moved (check the policy's output)"
+            )
         act = np.asarray(action, dtype=float)
         if act.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}; got {act.shape}")

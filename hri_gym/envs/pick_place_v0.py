@@ -114,6 +114,9 @@ class PickPlaceEnv(HRIEnv):
     progress_gain = 10.0
     #: Reward lost when the cube falls (the episode ends).
     drop_penalty = 10.0
+    #: Closest the pick and place points may be (m): their pedestals must not touch, and a
+    #: task that does not move the cube is no task.
+    min_pick_place_distance = 0.1
 
     def __init__(
         self, pick: npt.ArrayLike | None = None, place: npt.ArrayLike | None = None, **kwargs: Any
@@ -141,7 +144,25 @@ class PickPlaceEnv(HRIEnv):
         )
         start = self.props.pick - self.start_back * approach_direction(self.props.pick)
         self._q_start = self.ik(start, rotation=gripper_rotation(self.props.pick))
+        self._check_place()
         self._rot_goal = np.empty((3, 3))
+
+    def _check_place(self) -> None:
+        """``place`` is checked as ``pick`` is (its approach point reachable with the gripper's
+        attitude), and it is not the pick point."""
+        pick, place = self.props.pick, self.props.place
+        gap = float(np.linalg.norm(place - pick))
+        if gap < self.min_pick_place_distance:
+            raise ValueError(
+                f"place {place.tolist()} is {gap:.3f} m from pick {pick.tolist()}; they must be at "
+                f"least {self.min_pick_place_distance} m apart"
+            )
+        point = place - self.start_back * approach_direction(place)
+        try:
+            # 300 iterations reach 1 mm wherever the default 3000 do (they polish far below it).
+            self.ik(point, rotation=gripper_rotation(place), iters=300)
+        except ValueError as err:
+            raise ValueError(f"place {place.tolist()}: {err}") from None
 
     @property
     def n_extra_actions(self) -> int:

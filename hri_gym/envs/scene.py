@@ -226,7 +226,10 @@ class PickPlaceProps:
             if value.shape != (3,) or not np.isfinite(value).all():
                 raise ValueError(f"{name} must be a finite (x, y, z) point in metres; got {value!r}")
             if value[2] - self.cube_half <= 0.0:
-                raise ValueError(f"{name} must be above the floor by more than the cube's half size")
+                raise ValueError(
+                    f"{name} {value.tolist()} must be more than the cube's half size "
+                    f"({self.cube_half} m) above z = 0, the top of the table the robot stands on"
+                )
             object.__setattr__(self, name, value)
 
 
