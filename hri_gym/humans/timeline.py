@@ -50,7 +50,7 @@ class SkippedLinesWarning(UserWarning):
     """A loader skipped lines of a recorded file (see :class:`SkippedLines`)."""
 
 
-def check_rate(rate_hz: float, where: str) -> float:
+def check_rate(rate_hz: float | str, where: str) -> float:
     """``rate_hz`` as a float, or a ValueError naming ``where`` (a file and line, or an argument)."""
     try:
         rate = float(rate_hz)

@@ -215,3 +215,38 @@ def test_a_message_over_the_size_limit_is_refused_by_zeromq():
     finally:
         sub.close()
         pub.close()
+
+
+def test_hri_gym_live_subscribe_reports_the_flood(capsys):
+    import threading
+
+    from hri_gym.humans.live.app import main
+
+    pub = PosePublisher("tcp://127.0.0.1:*")
+    done = threading.Event()
+
+    def flood() -> None:  # the socket is used by this thread only from here on
+        while not done.is_set():
+            pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
+            for _ in range(200):
+                try:
+                    pub._socket.send_multipart([TOPIC_POSE, b"\x00garbage"], flags=zmq.NOBLOCK)
+                except zmq.Again:
+                    break
+            time.sleep(0.001)
+
+    thread = threading.Thread(target=flood, daemon=True)
+    thread.start()
+    try:
+        code = main(["--subscribe", pub.address, "--seconds", "2.5"])
+    finally:
+        done.set()
+        thread.join(timeout=5)
+        pub.close()
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "flooded " in out  # the per-second state line
+    summary = out.strip().splitlines()[-1]
+    assert summary.startswith("hri-gym live: ") and " bad, " in summary
+    flooded = int(summary.split(" bad, ")[1].split(" flooded polls")[0])
+    assert flooded > 0, summary

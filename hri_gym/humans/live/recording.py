@@ -242,7 +242,7 @@ def load_skeleton_stream(path: str | os.PathLike[str]) -> SkeletonStream:
             try:
                 if not line.endswith("\n"):
                     raise ValueError("cut short (no line end)")
-                t, cov, values = _frame(text.split(","))
+                t, is_covered, values = _frame(text.split(","))
                 if times and t <= times[-1]:
                     raise ValueError(f"time {t:g} s is not after the last frame's {times[-1]:g} s")
             except ValueError as why:
@@ -253,7 +253,7 @@ def load_skeleton_stream(path: str | os.PathLike[str]) -> SkeletonStream:
             last_line = number
             times.append(t)
             rows.append(values)
-            covered.append(cov)
+            covered.append(is_covered)
             reasons.append(text.split(",")[2].strip())
     if not times:
         raise ValueError(f"{p} holds no frame lines ({skipped.count} malformed lines skipped)")
