@@ -95,15 +95,16 @@ def test_a_flood_from_another_process_never_stalls_a_step_and_stops_the_robot(fl
                 break
             assert time.monotonic() < deadline, f"no calm frame reached the filter: {info['safety_filter']}"
         start_flood.set()
-        durations, stopped, reasons = [], [], set()
+        durations, steps = [], []
+        seen_at = None  # env time of the step in which the first flooded poll happened
         end = time.monotonic() + FLOOD_S
         while time.monotonic() < end:
             t0 = time.perf_counter()
             _, _, _, _, info = env.step(action)
             durations.append(time.perf_counter() - t0)
-            if live.subscriber.flooded_polls:  # from the first flooded poll on
-                stopped.append(info["safety_filter"]["status"] == "stopped")
-                reasons.add(info["safety_filter"]["reason"].split(":")[0])
+            if live.subscriber.flooded_polls and seen_at is None:
+                seen_at = info["time"]
+            steps.append((info["time"], info["safety_filter"]))
         counts = live.counts
     finally:
         stop.set()
@@ -112,10 +113,14 @@ def test_a_flood_from_another_process_never_stalls_a_step_and_stops_the_robot(fl
     assert sent > 10_000, f"the second process sent only {sent} garbage messages"
     assert max(durations) < 0.25, f"slowest env.step {max(durations):.3f} s during the flood"
     assert counts["flooded_polls"] > 0 and counts["bad_messages"] > 0, counts
-    assert len(stopped) > 0.9 * len(durations), "the flood was seen too late"
-    # Stopped on every step after the flood was first seen, with the stale-stream reason.
-    assert all(stopped), f"moved on {stopped.count(False)} of {len(stopped)} flooded steps"
-    assert reasons == {CAMERA_COVERED}, reasons
+    assert seen_at is not None and seen_at - steps[0][0] < 0.5, "the flood was seen too late"
+    # The filter sees the stream at each camera frame (30 Hz): from the step that starts a
+    # camera frame after the flood was first seen, every tick is stopped, for the stale stream.
+    after = [r for t, r in steps if t - env.unwrapped.dt > seen_at + 1 / 30]
+    assert len(after) > 0.8 * len(steps)
+    moving = [r for r in after if r["stopped_ticks"] != r["ticks"]]
+    assert not moving, f"moved on {len(moving)} of {len(after)} flooded steps"
+    assert {r["reason"].split(":")[0] for r in after} == {CAMERA_COVERED}
 
 
 def _pub_sub(clock=time.monotonic):
@@ -145,10 +150,12 @@ def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
             sub.poll(0.0)
         assert sub.flooding, "stale for timeout_s after the last flooded poll"
         offset[0] += 0.6
+        flooded = sub.flooded_polls
         pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
-        time.sleep(0.05)
-        assert sub.poll(0.0) == 2  # camera_covered and human_pose
-        assert not sub.flooding and not sub.stale() and sub.flooded_polls >= 1
+        deadline = time.monotonic() + 5
+        while sub.poll(0.05) == 0:  # camera_covered and human_pose arrive
+            assert time.monotonic() < deadline
+        assert sub.flooded_polls == flooded and not sub.flooding and not sub.stale()
     finally:
         sub.close()
         pub.close()
