@@ -141,9 +141,13 @@ def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
         for _ in range(200):  # queued faster than read
             pub._socket.send_multipart([TOPIC_COVERED, b"[]"])
         time.sleep(0.2)
-        before = sub.bad_messages
-        sub.poll(0.0)
-        assert 1 <= sub.bad_messages - before <= MAX_MESSAGES_PER_POLL
+        for _ in range(20):  # (on a loaded machine ZeroMQ may take a moment to fill the queue)
+            before = sub.bad_messages
+            sub.poll(0.0)
+            assert sub.bad_messages - before <= MAX_MESSAGES_PER_POLL
+            if sub.flooded_polls:
+                break
+            time.sleep(0.05)
         assert sub.flooding and sub.flooded_polls == 1 and sub.stale() and sub.covered
         assert "1 flooded polls (flooding now)" in sub.summary()
         for _ in range(50):  # the queue drains
