@@ -89,7 +89,7 @@ WORKSPACE_RADIUS = 6.0
 #: Fastest a tracked point of a person may move (m/s) between two accepted frames. Peak hand
 #: speeds of fast deliberate arm motions (punches, strikes) reach about 10 m/s; this also
 #: leaves room for depth-sensor joint estimates that jump between two frames of a fast motion
-#: (Bütepage's Kinect skeletons: up to about 14 m/s in 0.1 % of frames).
+#: (Bütepage's Kinect skeletons: over 14 m/s in 0.1 % of frames, 19 m/s at most).
 MAX_JOINT_SPEED = 20.0
 
 #: Slack (m) added to ``MAX_JOINT_SPEED x dt``: per-frame camera noise on each point, so two
