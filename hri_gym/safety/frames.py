@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from hri_gym.humans.skeleton import JOINT_NAMES, HumanPose
+from hri_gym.safety import plausibility
 from hri_gym.safety.reasons import CAMERA_COVERED, HUMAN_IMPLAUSIBLE, HUMAN_JOINTS_MISSING
 
 
@@ -16,7 +17,9 @@ class FrameGate:
     A covered camera, a lost joint, or a jump of the whole skeleton by more than ``max_jump``
     (m, mean over the joints) since the last trusted frame are distrusted; after
     ``max_rejected_frames`` jumps in a row the next frame is taken as a new track (a person
-    re-detected elsewhere, not a glitch) and :attr:`new_track` says so.
+    re-detected elsewhere, not a glitch) and :attr:`new_track` says so. Every frame, a new
+    track's first included, must also be a possible human body
+    (:func:`hri_gym.safety.plausibility.implausibility`: limb lengths, workspace, joint speed).
 
     Attributes:
         accepted: the last trusted frame (None before the first).
@@ -55,6 +58,14 @@ class FrameGate:
                 if self._rejected <= self.max_rejected_frames:
                     return f"{HUMAN_IMPLAUSIBLE}: joints moved {jump:.2f} m on average in one frame"
                 self.new_track = True
+        # A possible body only; a new track is judged without the frame it broke from.
+        previous = None if self.new_track or self.accepted is None else self.accepted
+        problem = plausibility.implausibility(
+            frame.positions, None if previous is None else previous.positions,
+            math.inf if previous is None else frame.time - previous.time)
+        if problem:
+            self.new_track = False
+            return problem
         self._rejected = 0
         return ""
 
