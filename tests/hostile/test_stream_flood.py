@@ -150,8 +150,14 @@ def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
             time.sleep(0.05)
         assert sub.flooding and sub.flooded_polls == 1 and sub.stale() and sub.covered
         assert "1 flooded polls (flooding now)" in sub.summary()
-        for _ in range(50):  # the queue drains
+        deadline = time.monotonic() + 5
+        quiet_since = time.monotonic()
+        while time.monotonic() - quiet_since < 0.2:  # the queue drains (slowly when loaded)
+            assert time.monotonic() < deadline
+            seen = sub.n_messages + sub.bad_messages
             sub.poll(0.0)
+            if sub.n_messages + sub.bad_messages != seen:
+                quiet_since = time.monotonic()
         assert sub.flooding, "stale for timeout_s after the last flooded poll"
         offset[0] += 0.6
         flooded = sub.flooded_polls

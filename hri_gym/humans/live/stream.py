@@ -333,7 +333,9 @@ class PoseSubscriber:
                 self.n_messages += 1
                 good += 1
             if time.perf_counter() > deadline:
-                out_of_time = True
+                # Out of time with messages still waiting is a flood; a poll merely slowed by
+                # a loaded machine, its queue empty, is not.
+                out_of_time = bool(self._poller.poll(0))
                 break
         if taken >= RECEIVE_QUEUE or out_of_time:
             self.flooded_polls += 1
