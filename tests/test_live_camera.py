@@ -3,6 +3,8 @@ software device and played back, frame folders, frames in memory, calibration fi
 start-up errors of each (no camera, missing or corrupt session file, bad calibration)."""
 
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,6 +190,29 @@ def test_folder_camera_start_up_errors(tmp_path, setup, message):
         FolderCamera(root)
 
 
+@pytest.mark.parametrize(
+    ("times", "meta", "message"),
+    [
+        ("0.0\n0.033\nabc\n", {}, r"times.txt, line 3: 'abc' is not a time"),
+        ("0.0\n0.033\n0.033\n", {}, r"line 3: time 0.033 s is not after"),
+        ("0.0\n0.033\n100000\n", {}, r"line 3: 100000 s after the frame before"),
+        ("0.0\nnan\n0.1\n", {}, r"line 2: the time 'nan' is not finite"),
+        ("0.0\n0.033\n", {}, r"holds 2 times but the folder has 3 frames"),
+        (None, {"rate_hz": 1e7}, r"rate_hz must be within 1-1000 Hz; got 1e\+07"),
+        (None, {"rate_hz": 0.01}, r"rate_hz must be within 1-1000 Hz"),
+    ],
+)
+def test_folder_camera_checks_times_and_rate_before_reading(tmp_path, times, meta, message):
+    frames = moving_person(3)
+    root = write_folder(tmp_path / "rec", [(f[0], f[1]) for f in frames], INTR)
+    if times is not None:
+        (root / "times.txt").write_text(times)
+    if meta:
+        (root / "intrinsics.json").write_text(json.dumps({**INTR.to_dict(), **meta}))
+    with pytest.raises(CameraError, match=message):
+        FolderCamera(root)
+
+
 def test_folder_camera_size_mismatch_while_reading(tmp_path):
     frames = moving_person(2)
     root = write_folder(tmp_path / "rec", [(f[0], f[1]) for f in frames], INTR)
@@ -315,3 +340,88 @@ def test_session_with_depth_in_its_own_view_is_aligned(tmp_path):
     for out, f in zip(outs, frames, strict=True):
         assert out is not None and out.accepted, out and out.reason
         assert np.linalg.norm(out.positions - f[3], axis=1).max() < 0.01
+
+
+# -- RealSense: a real recording written by the SDK's own recorder ----------------------------------
+
+REAL_BAG = Path("/work/shared/data/camera/d435_office_640x480.bag")
+REAL_BAG = Path(os.environ.get("HRI_GYM_CAMERA_BAG", REAL_BAG))
+
+
+@pytest.fixture(scope="module")
+def real_bag():
+    pytest.importorskip("pyrealsense2", reason="pyrealsense2 (the live extra) is not installed")
+    if not REAL_BAG.is_file():
+        pytest.skip(f"the real D435 recording {REAL_BAG} is absent (set HRI_GYM_CAMERA_BAG to its path)")
+    return REAL_BAG
+
+
+def _play(path):
+    cam = open_camera(path)
+    try:
+        return cam, list(cam)
+    finally:
+        cam.close()
+
+
+def test_real_sdk_bag_opens_with_d435_intrinsics_and_aligned_depth(real_bag):
+    """The SDK-written .bag (one colour, two depth frames; depth in its own view): the colour
+    intrinsics the file stores, 1 mm depth units, depth aligned to colour, and the same frames
+    on every playback."""
+    cam, frames = _play(real_bag)
+    assert cam.intrinsics.width == 640 and cam.intrinsics.height == 480
+    assert cam.intrinsics.fx == pytest.approx(613.2, abs=0.05)
+    assert cam.intrinsics.fy == pytest.approx(613.4, abs=0.05)
+    assert cam.depth_scale == pytest.approx(0.001)
+    assert not cam.aligned  # the depth camera has its own intrinsics (fx 390.4): rs.align runs
+    assert cam.ended and len(frames) == 1
+    f = frames[0]
+    assert f.color.shape == (480, 640, 3) and f.color.std() > 10  # a real picture, not blank
+    centre = f.depth[235:246, 315:326]
+    assert float(np.median(centre[centre > 0])) == pytest.approx(1.563, abs=0.005)
+    assert (f.depth > 0).mean() > 0.5
+    _, again = _play(real_bag)
+    assert len(again) == 1
+    np.testing.assert_array_equal(again[0].color, f.color)
+    np.testing.assert_array_equal(again[0].depth, f.depth)
+
+
+def test_truncated_bag_is_a_clear_error(real_bag, tmp_path):
+    data = real_bag.read_bytes()
+    for fraction in (0.5, 0.97):
+        cut = tmp_path / f"cut_{fraction}.bag"
+        cut.write_bytes(data[: int(len(data) * fraction)])
+        with pytest.raises(CameraError, match=r"cannot start the session file .*truncated"):
+            open_camera(cut)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"color_format": "yuyv"}, r"colour format yuyv; hri-gym reads rgb8 or bgr8"),
+        ({"with_depth": False}, r"has no depth stream"),
+    ],
+)
+def test_session_without_depth_or_with_another_colour_format_is_refused(tmp_path, kwargs, message):
+    pytest.importorskip("pyrealsense2", reason="pyrealsense2 (the live extra) is not installed")
+    from hri_gym.humans.live.realsense import record_session
+
+    frames = moving_person(2)
+    path = record_session(tmp_path / "s.db3", [(f[0], f[1]) for f in frames], INTR, **kwargs)
+    with pytest.raises(CameraError, match=message):
+        open_camera(path)
+
+
+def test_bgr8_session_reads_as_rgb(tmp_path):
+    pytest.importorskip("pyrealsense2", reason="pyrealsense2 (the live extra) is not installed")
+    from hri_gym.humans.live.realsense import record_session
+
+    frames = moving_person(3)
+    colors = [np.random.default_rng(k).integers(0, 255, (INTR.height, INTR.width, 3), dtype=np.uint8)
+              for k in range(3)]
+    path = record_session(tmp_path / "bgr.db3", [(c, f[1]) for c, f in zip(colors, frames, strict=True)],
+                          INTR, color_format="bgr8")
+    _, got = _play(path)
+    assert len(got) == 3
+    for g, c in zip(got, colors, strict=True):
+        np.testing.assert_array_equal(g.color, c)

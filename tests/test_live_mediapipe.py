@@ -188,3 +188,25 @@ def test_two_people_give_one_coherent_skeleton(astronaut, detector):
         assert (u < 320).all() or (u >= 320).all(), u
         sides.add(bool(u[0] >= 320))
     assert len(sides) == 1  # the same person in every frame
+
+
+def test_real_d435_recording_has_nobody_in_it():
+    """The SDK-recorded office scene (a wall, a backpack, a board) through the whole pipeline:
+    read, aligned, nobody detected, not taken for a covered camera."""
+    pytest.importorskip("pyrealsense2", reason="pyrealsense2 (the live extra) is not installed")
+    from pathlib import Path
+
+    from hri_gym.humans.live.camera import open_camera
+
+    bag = Path("/work/shared/data/camera/d435_office_640x480.bag")
+    if not bag.is_file():
+        pytest.skip(f"the real D435 recording {bag} is absent")
+    pipe = LivePipeline(open_camera(bag), MediaPipePose())
+    try:
+        outs = []
+        while (out := pipe.step()) is not None:
+            outs.append(out)
+    finally:
+        pipe.close()
+    assert len(outs) == 1
+    assert outs[0].reason == lp.NO_PERSON and not outs[0].covered

@@ -3,16 +3,16 @@
 Frame sources (all give :class:`CameraFrame`: RGB ``uint8`` colour and depth in metres, aligned
 pixel for pixel, with a capture time):
 
-* :class:`RealSenseCamera`: a connected Intel RealSense camera, or a recorded session file
-  (``.db3``, as written by the RealSense Viewer or :func:`record_session`; older ``.bag`` files
-  too) played back through ``rs.config().enable_device_from_file``;
+* :class:`~hri_gym.humans.live.realsense.RealSenseCamera`: a connected Intel RealSense camera,
+  or a recorded session file (``.bag`` or ``.db3``, as the RealSense Viewer, ``rs-record`` or
+  :func:`~hri_gym.humans.live.realsense.record_session` write them) played back through
+  pyrealsense2's pipeline;
 * :class:`FolderCamera`: a folder of colour images (or one video file) with a depth array per
   frame, for users without a RealSense (format below);
 * :class:`ArrayCamera`: frames already in memory (tests, benchmarks).
 
 :func:`open_camera` picks one from a string (``"realsense"``, ``"realsense:<serial>"``, a session
-file, a folder). :func:`record_session` writes synthetic frames to a session file through a
-``pyrealsense2`` software device, so the RealSense path can be tested without a camera.
+file, a folder).
 
 Frames. The camera frame is the optical frame of the colour camera (RealSense and OpenCV
 convention): x to the image's right, y down, z along the optical axis, metres.
@@ -47,13 +47,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import queue
 import re
-import threading
-import time
-import weakref
 from abc import ABC, abstractmethod
-from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,13 +69,10 @@ __all__ = [
     "FolderCamera",
     "FrameSource",
     "Intrinsics",
-    "RealSenseCamera",
     "default_camera_pose",
-    "import_realsense",
     "load_calibration",
     "look_at",
     "open_camera",
-    "record_session",
     "save_calibration",
     "write_folder",
 ]
@@ -91,6 +83,11 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 CALIBRATION_FORMAT = "hri-gym camera calibration v1"
 #: A camera further than this from the world origin (m) is taken for a unit mistake.
 MAX_CAMERA_DISTANCE = 20.0
+#: Frame rates (Hz) a camera folder may declare; outside them it is a unit or typing mistake.
+RATE_RANGE_HZ = (1.0, 1000.0)
+#: Longest gap (s) between two frames' capture times in a camera folder's times.txt: a larger
+#: one is a wrong timestamp (a replay would otherwise hold one frame for that long).
+MAX_FRAME_GAP_S = 5.0
 LIVE_INSTALL_HINT = (
     "install the live extra: `apt-get install libusb-1.0-0` (Debian/Ubuntu; pyrealsense2 needs it) "
     "and `pip install 'hri-gym[live]'`"
@@ -387,6 +384,9 @@ class FolderCamera(FrameSource):
             meta = json.loads(meta_path.read_text())
             self.intrinsics = Intrinsics.from_dict(meta)
             self.rate_hz = _positive(meta.get("rate_hz", 30.0), "rate_hz")
+            lo, hi = RATE_RANGE_HZ
+            if not lo <= self.rate_hz <= hi:
+                raise ValueError(f"rate_hz must be within {lo:g}-{hi:g} Hz; got {self.rate_hz:g}")
             self.depth_scale = _positive(meta.get("depth_scale", 0.001), "depth_scale")
         except (ValueError, TypeError, AttributeError) as err:
             raise CameraError(f"{meta_path}: {err}") from None
@@ -410,7 +410,7 @@ class FolderCamera(FrameSource):
         self._depth_files: list[Path] = []
         if stack:
             try:
-                arr = np.load(stack[0])
+                arr = np.load(stack[0], mmap_mode="r")  # frames are read when played
                 if isinstance(arr, np.lib.npyio.NpzFile):
                     arr = arr[arr.files[0]]
             except (OSError, ValueError) as err:
@@ -431,14 +431,7 @@ class FolderCamera(FrameSource):
             raise CameraError(f"{root} has {n_color} colour frames but {n_depth} depth frames")
         self._n = n_depth if n_color is None else min(n_color, n_depth)
         times_path = root / "times.txt"
-        self._times: list[float] | None = None
-        if times_path.is_file():
-            try:
-                self._times = [float(x) for x in times_path.read_text().split()]
-            except ValueError as err:
-                raise CameraError(f"{times_path}: {err}") from None
-            if len(self._times) < self._n or any(b <= a for a, b in zip(self._times, self._times[1:], strict=False)):
-                raise CameraError(f"{times_path} must hold {self._n} increasing times (s)")
+        self._times = read_times(times_path, self._n) if times_path.is_file() else None
         self._reader: Any = None
         self._k = 0
         self.restart()
@@ -510,6 +503,48 @@ class FolderCamera(FrameSource):
         return CameraFrame(color, depth, t, k)
 
 
+def read_times(path: Path, n: int) -> list[float]:
+    """The first ``n`` capture times (s) of a ``times.txt`` (one per line; blank lines skipped).
+
+    Raises:
+        CameraError: naming the file and line, for a line that is not a finite number, a time
+            not after the one before, a gap over :data:`MAX_FRAME_GAP_S`, or fewer than ``n``
+            times.
+    """
+    times: list[float] = []
+    try:
+        handle = path.open()
+    except OSError as err:
+        raise CameraError(f"cannot read {path}: {err}") from None
+    with handle:
+        for line_no, line in enumerate(handle, start=1):
+            text = line.strip()
+            if not text:
+                continue
+            try:
+                t = float(text)
+            except ValueError:
+                raise CameraError(f"{path}, line {line_no}: {text[:40]!r} is not a time in seconds") from None
+            if not math.isfinite(t):
+                raise CameraError(f"{path}, line {line_no}: the time {text!r} is not finite")
+            if times and t <= times[-1]:
+                raise CameraError(
+                    f"{path}, line {line_no}: time {t:g} s is not after the one before ({times[-1]:g} s); "
+                    "capture times must increase"
+                )
+            if times and t - times[-1] > MAX_FRAME_GAP_S:
+                raise CameraError(
+                    f"{path}, line {line_no}: {t - times[-1]:g} s after the frame before (at most "
+                    f"{MAX_FRAME_GAP_S:g} s); is the time in milliseconds, or mistyped?"
+                )
+            times.append(t)
+            if len(times) == n:
+                break
+    if len(times) < n:
+        raise CameraError(f"{path} holds {len(times)} times but the folder has {n} frames; give one per frame")
+    return times
+
+
 def write_folder(
     folder: str | os.PathLike[str],
     frames: Iterable[tuple[np.ndarray, np.ndarray]],
@@ -528,415 +563,6 @@ def write_folder(
     return root
 
 
-def import_realsense() -> Any:
-    """``pyrealsense2``, or a :class:`CameraError` saying how to install it."""
-    try:
-        import pyrealsense2 as rs
-    except ImportError as err:
-        raise CameraError(f"pyrealsense2 cannot be imported ({err}); {LIVE_INSTALL_HINT}") from None
-    return rs
-
-
-def _same_view(depth_profile: Any, color_profile: Any) -> bool:
-    """Whether depth is already in the colour image's pixels (same intrinsics, identity extrinsics)."""
-    try:
-        a, b = depth_profile.get_intrinsics(), color_profile.get_intrinsics()
-        ext = depth_profile.get_extrinsics_to(color_profile)
-    except RuntimeError:
-        return False
-    same = (a.width, a.height) == (b.width, b.height) and all(
-        abs(x - y) < 1e-6 for x, y in ((a.fx, b.fx), (a.fy, b.fy), (a.ppx, b.ppx), (a.ppy, b.ppy))
-    )
-    return bool(same and np.allclose(np.reshape(ext.rotation, (3, 3)), np.eye(3), atol=1e-9)
-                and np.allclose(ext.translation, 0.0, atol=1e-9))
-
-
-_RS_COLOR_CONVERT = {"rgb8": None, "bgr8": (2, 1, 0), "rgba8": (0, 1, 2), "bgra8": (2, 1, 0)}
-
-
-class RealSenseCamera(FrameSource):
-    """A connected RealSense camera, or a session file played back; colour and depth aligned to
-    the colour image by ``rs.align``.
-
-    Args:
-        session_file: a ``.db3`` (or ``.bag``) recording; None opens a connected camera.
-        serial: the camera's serial number when several are connected (None: the first).
-        width, height, fps: stream settings of a connected camera (colour and depth alike).
-        real_time: playback paced at the recording's rate, dropping frames that are not read in
-            time (None: False for files, so every recorded frame is processed).
-        timeout_s: how long :meth:`start` waits for the first frame.
-
-    Attributes:
-        aligned: the recorded depth is already in the colour image's pixels (same intrinsics,
-            no offset), so ``rs.align`` is skipped; otherwise every frame is aligned.
-        depth_scale: metres per depth unit.
-
-    Raises:
-        CameraError: at start-up: pyrealsense2 missing, no camera connected (or none with that
-            serial), a session file that does not exist, is corrupt or lacks a colour or depth
-            stream.
-    """
-
-    def __init__(
-        self,
-        session_file: str | os.PathLike[str] | None = None,
-        *,
-        serial: str | None = None,
-        width: int = 640,
-        height: int = 480,
-        fps: int = 30,
-        real_time: bool | None = None,
-        timeout_s: float = 5.0,
-    ) -> None:
-        self.session_file = None if session_file is None else Path(session_file)
-        if self.session_file is not None:
-            if not self.session_file.is_file():
-                raise CameraError(f"session file {self.session_file} does not exist")
-            if self.session_file.suffix.lower() not in SESSION_SUFFIXES:
-                raise CameraError(
-                    f"session file {self.session_file} must be a RealSense recording ({', '.join(SESSION_SUFFIXES)})"
-                )
-        self.serial = serial
-        self.width, self.height, self.fps = int(width), int(height), int(fps)
-        self.live = self.session_file is None
-        self.real_time = self.live if real_time is None else bool(real_time)
-        self.rate_hz = float(fps)
-        self.timeout_s = float(timeout_s)
-        self._rs = import_realsense()
-        self._pipe: Any = None
-        self._playback: Any = None
-        self._sensors: list[Any] = []
-        self._halves: dict[Any, Any] = {}
-        self._pair: tuple[Any, Any] = (None, None)
-        self._stopping: threading.Event | None = None
-        self._queue: queue.Queue[Any] = queue.Queue()
-        self.aligned = False
-        self.depth_scale = 0.001
-        self._ended = False
-        self._first: CameraFrame | None = None
-        self.start()
-
-    # -- start and stop ---------------------------------------------------------------------
-
-    def _describe(self) -> str:
-        return f"session file {self.session_file}" if self.session_file else "RealSense camera"
-
-    def start(self) -> None:
-        rs = self._rs
-        try:
-            if self.session_file is None:
-                color_profile, depth_profile, depth_scale = self._start_device()
-            else:
-                color_profile, depth_profile, depth_scale = self._start_playback()
-        except RuntimeError as err:
-            self.close()
-            if isinstance(err, CameraError):
-                raise
-            raise CameraError(f"cannot start the {self._describe()}: {err}") from None
-        try:
-            self._format = str(color_profile.format()).split(".")[-1]
-            if self._format not in _RS_COLOR_CONVERT:
-                raise CameraError(f"the {self._describe()} has colour format {self._format}; need rgb8 or bgr8")
-            intr = color_profile.get_intrinsics()
-            self.intrinsics = Intrinsics(intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy)
-            self.rate_hz = float(color_profile.fps()) or self.rate_hz
-            self.depth_scale = float(depth_scale)
-            self.aligned = _same_view(depth_profile, color_profile)
-        except Exception:
-            self.close()
-            raise
-        # Depth already in the colour camera's view (same intrinsics, no offset): rs.align
-        # would only resample it (it drops rows and shifts edges by a pixel), so it is skipped.
-        self._align = None if self.aligned else rs.align(rs.stream.color)
-        self._ended = False
-        # The first frame proves the stream works (a truncated file fails here, at start-up).
-        first = self._read(self.timeout_s)
-        if first is None:
-            self.close()
-            raise CameraError(f"the {self._describe()} delivered no frame within {self.timeout_s} s")
-        self._first = first
-
-    def _start_device(self) -> tuple[Any, Any, float]:
-        rs = self._rs
-        devices = list(rs.context().query_devices())
-        if not devices:
-            raise CameraError(
-                "no RealSense camera found (pyrealsense2 lists 0 devices): connect one by USB 3, "
-                "or pass a recorded session file (.db3/.bag) or a folder of frames instead"
-            )
-        serials = [d.get_info(rs.camera_info.serial_number) for d in devices]
-        cfg = rs.config()
-        if self.serial is not None:
-            if self.serial not in serials:
-                raise CameraError(f"no RealSense camera with serial {self.serial}; connected: {serials}")
-            cfg.enable_device(self.serial)
-        cfg.enable_stream(rs.stream.color, self.width, self.height, rs.format.rgb8, self.fps)
-        cfg.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.fps)
-        pipe = rs.pipeline()
-        profile = pipe.start(cfg)
-        self._pipe = pipe
-        color = profile.get_stream(rs.stream.color).as_video_stream_profile()
-        depth = profile.get_stream(rs.stream.depth).as_video_stream_profile()
-        return color, depth, profile.get_device().first_depth_sensor().get_depth_scale()
-
-    def _start_playback(self) -> tuple[Any, Any, float]:
-        """A session file through the playback device's sensors (not rs.pipeline: it starts the
-        playback in real time before that can be switched off, which drops or mismatches the
-        first frames). Frames go through a small blocking queue, so a non-real-time playback
-        waits for the reader and never drops a frame."""
-        rs = self._rs
-        device = rs.context().load_device(str(self.session_file))
-        playback = device.as_playback()
-        playback.set_real_time(self.real_time)
-        self._playback = playback
-        kinds = {rs.stream.color: None, rs.stream.depth: None}
-        opened = []
-        for sensor in device.query_sensors():
-            wanted = [p for p in sensor.get_stream_profiles() if p.stream_type() in kinds]
-            for p in wanted:
-                kinds[p.stream_type()] = p.as_video_stream_profile()
-            if wanted:
-                opened.append((sensor, wanted))
-        if kinds[rs.stream.color] is None or kinds[rs.stream.depth] is None:
-            raise CameraError(f"the {self._describe()} needs both a colour and a depth stream")
-        depth_scale = 0.001
-        for sensor, _ in opened:
-            if sensor.is_depth_sensor():
-                depth_scale = sensor.as_depth_sensor().get_depth_scale()
-        self._halves = {}
-        self._queue = queue.Queue(maxsize=4)
-        self._stopping = threading.Event()
-        stopping, frames = self._stopping, self._queue
-        # An unclosed camera must not leave the playback thread waiting at interpreter exit.
-        weakref.finalize(self, stopping.set)
-
-        def on_frame(frame: Any) -> None:  # the playback thread: wait while the reader is behind
-            frame.keep()
-            while not stopping.is_set():
-                try:
-                    frames.put(frame, timeout=0.1)
-                    return
-                except queue.Full:
-                    continue
-
-        self._sensors = []
-        playback.pause()  # until every sensor listens, or the first frames of the others are lost
-        for sensor, wanted in opened:
-            sensor.open(wanted)
-            sensor.start(on_frame)
-            self._sensors.append(sensor)
-        playback.resume()
-        # Joins a colour and a depth frame into one frameset for rs.align.
-        self._joined = rs.frame_queue(2, keep_frames=True)
-        self._joiner = rs.processing_block(self._join)
-        self._joiner.start(self._joined)
-        return kinds[rs.stream.color], kinds[rs.stream.depth], depth_scale
-
-    def _join(self, frame: Any, source: Any) -> None:
-        source.frame_ready(source.allocate_composite_frame(list(self._pair)))
-
-    def restart(self) -> None:
-        if self.live:
-            return
-        self.close()
-        self.start()
-
-    def close(self) -> None:
-        if self._pipe is not None:
-            try:
-                self._pipe.stop()
-            except RuntimeError:
-                pass
-            self._pipe = None
-        if self._stopping is not None:
-            self._stopping.set()
-        for sensor in self._sensors:
-            for step in (sensor.stop, sensor.close):
-                try:
-                    step()
-                except RuntimeError:
-                    pass
-        self._sensors = []
-        self._playback = None
-        self._halves = {}
-
-    @property
-    def ended(self) -> bool:
-        return self._ended
-
-    # -- frames -----------------------------------------------------------------------------
-
-    def _wait(self, timeout_s: float) -> tuple[Any, Any] | None:
-        """The next ``(colour, depth)`` frames, aligned; None on a timeout or at the file's end."""
-        if self._pipe is not None:
-            ok, frames = self._pipe.try_wait_for_frames(max(int(timeout_s * 1000), 1))
-            if not ok:
-                return None
-            if self._align is not None:
-                frames = self._align.process(frames)
-            return frames.get_color_frame(), frames.get_depth_frame()
-        if self._playback is None:
-            return None
-        rs = self._rs
-        deadline = time.monotonic() + timeout_s
-        while True:
-            try:
-                frame = self._queue.get(timeout=0.05)
-            except queue.Empty:
-                if self._playback.current_status() == rs.playback_status.stopped and self._queue.empty():
-                    self._ended = True
-                    return None
-                if time.monotonic() >= deadline:
-                    return None
-                continue
-            kind = frame.get_profile().stream_type()
-            if kind not in (rs.stream.color, rs.stream.depth):
-                continue
-            self._halves[kind] = frame  # a half without its partner is replaced by the next one
-            if len(self._halves) < 2:
-                continue
-            color, depth = self._halves[rs.stream.color], self._halves[rs.stream.depth]
-            if abs(color.get_timestamp() - depth.get_timestamp()) >= 500.0 / self.rate_hz:
-                older = rs.stream.color if color.get_timestamp() < depth.get_timestamp() else rs.stream.depth
-                del self._halves[older]
-                continue
-            self._halves = {}
-            if self._align is None:
-                return color, depth
-            self._pair = (depth, color)
-            self._joiner.invoke(depth)
-            frames = self._align.process(self._joined.wait_for_frame(1000).as_frameset())
-            return frames.get_color_frame(), frames.get_depth_frame()
-
-    def _read(self, timeout_s: float) -> CameraFrame | None:
-        if self._pipe is None and self._playback is None:
-            return None
-        try:
-            pair = self._wait(timeout_s)
-            if pair is None:
-                return None
-            color_frame, depth_frame = pair
-            if not color_frame or not depth_frame:
-                return None
-            color = np.asanyarray(color_frame.get_data())
-            raw = np.asanyarray(depth_frame.get_data())
-            stamp = color_frame.get_timestamp() / 1000.0
-            index = color_frame.get_frame_number()
-        except RuntimeError as err:
-            raise CameraError(f"the {self._describe()} failed while streaming: {err}") from None
-        order = _RS_COLOR_CONVERT[self._format]
-        color = np.ascontiguousarray(color[:, :, list(order)] if order else color).astype(np.uint8, copy=False)
-        depth = raw.astype(np.float32) * np.float32(self.depth_scale)
-        return CameraFrame(color.copy(), depth, stamp, index)
-
-    def read(self, timeout_s: float = 1.0) -> CameraFrame | None:
-        if self._first is not None:
-            first, self._first = self._first, None
-            return first
-        return self._read(timeout_s)
-
-
-def record_session(
-    path: str | os.PathLike[str],
-    frames: Iterable[tuple[np.ndarray, np.ndarray]],
-    intrinsics: Intrinsics,
-    rate_hz: float = 30.0,
-    depth_scale: float = 0.001,
-    depth_intrinsics: Intrinsics | None = None,
-) -> Path:
-    """Record ``(color RGB uint8 (H, W, 3), depth metres (H, W))`` pairs to a RealSense session
-    file through a ``pyrealsense2`` software device; :class:`RealSenseCamera` plays it back.
-
-    Depth is stored as 16-bit units of ``depth_scale`` m (1 mm: up to 65.5 m); NaN, negative or
-    zero depth is stored as 0 (no depth). With ``depth_intrinsics`` the depth images are in a
-    depth camera's own view (same centre and axes as the colour camera), as a real camera
-    records them, and playback aligns them to the colour image. Returns the path (``.db3``, the
-    recorder's format).
-    """
-    rs = import_realsense()
-    out = Path(path)
-    if out.suffix.lower() != ".db3":
-        raise ValueError(f"pyrealsense2 records to .db3 files; got {out}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists():
-        out.unlink()
-    w, h = intrinsics.width, intrinsics.height
-    di = depth_intrinsics or intrinsics
-    dw, dh = di.width, di.height
-
-    def rs_intrinsics(i: Intrinsics) -> Any:
-        out = rs.intrinsics()
-        out.width, out.height = i.width, i.height
-        out.fx, out.fy, out.ppx, out.ppy = i.fx, i.fy, i.cx, i.cy
-        out.model = rs.distortion.none
-        out.coeffs = [0.0] * 5
-        return out
-
-    fps = max(round(rate_hz), 1)
-
-    device = rs.software_device()
-    depth_sensor = device.add_sensor("Depth")
-    color_sensor = device.add_sensor("Color")
-
-    def stream(kind: Any, uid: int, bpp: int, fmt: Any, i: Intrinsics) -> Any:
-        s = rs.video_stream()
-        s.type, s.index, s.uid = kind, 0, uid
-        s.width, s.height, s.fps, s.bpp, s.fmt = i.width, i.height, fps, bpp, fmt
-        s.intrinsics = rs_intrinsics(i)
-        return s
-
-    depth_profile = depth_sensor.add_video_stream(stream(rs.stream.depth, 0, 2, rs.format.z16, di))
-    color_profile = color_sensor.add_video_stream(stream(rs.stream.color, 1, 3, rs.format.rgb8, intrinsics))
-    depth_sensor.add_read_only_option(rs.option.depth_units, float(depth_scale))
-    same_place = rs.extrinsics()
-    same_place.rotation = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    same_place.translation = [0.0, 0.0, 0.0]
-    depth_profile.register_extrinsics_to(color_profile, same_place)
-    recorder = rs.recorder(str(out), device)
-    queue = rs.frame_queue(64)
-    depth_sensor.open(depth_profile)
-    color_sensor.open(color_profile)
-    depth_sensor.start(queue)
-    color_sensor.start(queue)
-    keep: deque[np.ndarray] = deque(maxlen=16)  # pixel buffers must outlive their frames' hand-off
-    n = 0
-    try:
-        for k, (color, depth) in enumerate(frames):
-            c = np.ascontiguousarray(color, dtype=np.uint8)
-            if c.shape != (h, w, 3):
-                raise ValueError(f"frame {k}: colour must be ({h}, {w}, 3) uint8 RGB; got {c.shape}")
-            d = np.asarray(depth, dtype=float)
-            if d.shape != (dh, dw):
-                raise ValueError(f"frame {k}: depth must be ({dh}, {dw}) metres; got {d.shape}")
-            units = np.where(np.isfinite(d) & (d > 0), np.round(d / depth_scale), 0.0)
-            units = np.ascontiguousarray(np.clip(units, 0, 65535).astype(np.uint16))
-            keep.extend((c, units))
-            stamp = k * 1000.0 / rate_hz
-            for sensor, profile, pixels, bpp, width in (
-                (depth_sensor, depth_profile, units, 2, dw),
-                (color_sensor, color_profile, c, 3, w),
-            ):
-                f = rs.software_video_frame()
-                f.pixels, f.bpp, f.stride = pixels, bpp, bpp * width
-                f.timestamp, f.domain, f.frame_number = stamp, rs.timestamp_domain.system_time, k
-                f.profile = profile.as_video_stream_profile()
-                if bpp == 2:
-                    f.depth_units = float(depth_scale)
-                sensor.on_video_frame(f)
-            n += 1
-    finally:
-        for sensor in (depth_sensor, color_sensor):
-            sensor.stop()
-            sensor.close()
-        del recorder, device  # closing the recorder writes the file
-        import gc
-
-        gc.collect()
-    if n == 0:
-        raise ValueError("record_session got no frames")
-    return out
-
-
 def open_camera(spec: str | os.PathLike[str] | None = None, **kwargs: Any) -> FrameSource:
     """A frame source from a string: None, ``"realsense"`` or ``"realsense:<serial>"`` (a
     connected camera), a session file (``.db3``/``.bag``) or a :class:`FolderCamera` folder.
@@ -944,6 +570,8 @@ def open_camera(spec: str | os.PathLike[str] | None = None, **kwargs: Any) -> Fr
     Raises:
         CameraError: when it does not exist or cannot be opened (the message says why).
     """
+    from hri_gym.humans.live.realsense import RealSenseCamera
+
     if spec is None or str(spec) in ("", "realsense", "device"):
         return RealSenseCamera(**kwargs)
     text = str(spec)
@@ -1136,3 +764,9 @@ def save_calibration(path: str | os.PathLike[str], pose: CameraPose) -> Path:
     p = Path(path)
     p.write_text(json.dumps({"format": CALIBRATION_FORMAT, "T_world_camera": pose.matrix.tolist()}, indent=1))
     return p
+
+
+# The RealSense reader lives in its own module; its names stay importable from here.
+from hri_gym.humans.live.realsense import RealSenseCamera, import_realsense, record_session  # noqa: E402
+
+__all__ += ["RealSenseCamera", "import_realsense", "record_session"]
