@@ -25,6 +25,7 @@ from hri_gym.humans.live.camera import (
 )
 from hri_gym.humans.live.pose import LivePipeline
 from hri_gym.humans.live.synthetic import (
+    KNOWN_ANSWER_TOLERANCE,
     ReplayDetector,
     body_points,
     landmarks_from_points,
@@ -113,7 +114,7 @@ def test_array_camera_through_the_pipeline_within_1cm():
     assert len(outs) == N and cam.ended
     for out, f in zip(outs, frames, strict=True):
         assert out.accepted
-        assert np.linalg.norm(out.positions - f[3], axis=1).max() < 0.01
+        assert (np.linalg.norm(out.positions - f[3], axis=1) < KNOWN_ANSWER_TOLERANCE).all()
     assert pipe.counts["ok"] == N
     np.testing.assert_allclose([o.time for o in outs], np.arange(N) / 30)
 
@@ -277,7 +278,7 @@ def test_session_file_through_the_pipeline_within_1cm(session):
         assert len(outs) == N
         for out, f in zip(outs, frames, strict=True):
             assert out.accepted, out.reason
-            assert np.linalg.norm(out.positions - f[3], axis=1).max() < 0.01
+            assert (np.linalg.norm(out.positions - f[3], axis=1) < KNOWN_ANSWER_TOLERANCE).all()
         # restart plays the file again from its first frame
         pipe.reset()
         again = pipe.step()
@@ -339,7 +340,7 @@ def test_session_with_depth_in_its_own_view_is_aligned(tmp_path):
         pipe.close()
     for out, f in zip(outs, frames, strict=True):
         assert out is not None and out.accepted, out and out.reason
-        assert np.linalg.norm(out.positions - f[3], axis=1).max() < 0.01
+        assert (np.linalg.norm(out.positions - f[3], axis=1) < KNOWN_ANSWER_TOLERANCE).all()
 
 
 # -- RealSense: a real recording written by the SDK's own recorder ----------------------------------

@@ -10,6 +10,7 @@ skimage_data = pytest.importorskip("skimage.data", reason="scikit-image is not i
 
 from hri_gym.humans.live import pose as lp  # noqa: E402
 from hri_gym.humans.live.camera import DEFAULT_CAMERA_POSE, ArrayCamera, Intrinsics  # noqa: E402
+from hri_gym.humans.live.depth import BODY_RADII  # noqa: E402
 from hri_gym.humans.live.pose import LivePipeline, MediaPipePose, SkeletonBuilder  # noqa: E402
 from hri_gym.humans.live.synthetic import paste_image  # noqa: E402
 from hri_gym.humans.skeleton import (  # noqa: E402
@@ -67,9 +68,11 @@ def test_astronaut_joints_found_where_a_person_would_put_them(astronaut, detecto
         assert u0 <= u <= u1 and v0 <= v <= v1, (joint, u, v)
     # the head, shoulders and elbows are observed with the default visibility threshold
     assert frame.valid[[HEAD, NECK, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW]].all()
-    # 3D: anchored at the left shoulder's depth, scaled by the shoulders (eq. 3.1)
+    # 3D: anchored at the left shoulder's depth (its skin, plus the shoulder's body radius),
+    # scaled by the shoulders (eq. 3.1)
     assert frame.anchor == L_SHOULDER and frame.scale_pair == (L_SHOULDER, R_SHOULDER)
-    assert frame.camera_positions[L_SHOULDER, 2] == pytest.approx(DISTANCE, abs=1e-3)
+    assert frame.sources[L_SHOULDER] == "depth"
+    assert frame.camera_positions[L_SHOULDER, 2] == pytest.approx(DISTANCE + BODY_RADII[L_SHOULDER], abs=3e-3)
     width = np.linalg.norm(frame.positions[L_SHOULDER] - frame.positions[R_SHOULDER])
     assert 0.3 < width < 0.5 and 0.5 < frame.scale < 2
     p = frame.positions  # world: camera at the robot base looking along +x, person facing it

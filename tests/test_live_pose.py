@@ -11,6 +11,7 @@ from hri_gym.humans.live import pose as lp
 from hri_gym.humans.live.camera import CameraPose, Intrinsics, look_at
 from hri_gym.humans.live.pose import Landmarks, PoseConfig, SkeletonBuilder, map_landmarks
 from hri_gym.humans.live.synthetic import (
+    KNOWN_ANSWER_TOLERANCE,
     body_points,
     landmarks_from_points,
     render_depth,
@@ -83,9 +84,9 @@ def test_known_answer_within_1cm(mp_scale, body):
     assert frame.scale_pair == (L_SHOULDER, R_SHOULDER)
     assert frame.scale == pytest.approx(mp_scale, rel=1e-3)
     err = np.linalg.norm(frame.positions - expected_world(points), axis=1)
-    assert err.max() < 0.01, err
+    assert (err < KNOWN_ANSWER_TOLERANCE).all(), err
     # the camera-frame skeleton too, and the pixels
-    np.testing.assert_allclose(frame.camera_positions, true_skeleton(points), atol=0.01)
+    assert (np.linalg.norm(frame.camera_positions - true_skeleton(points), axis=1) < KNOWN_ANSWER_TOLERANCE).all()
     np.testing.assert_allclose(frame.pixels, map_landmarks(INTR.project(points)), atol=1e-9)
 
 
@@ -107,14 +108,14 @@ def test_anchor_falls_back_right_shoulder_then_nose():
     # the left shoulder's depth is gone, so the scale comes from the right shoulder and elbow
     assert f.scale_pair == (R_SHOULDER, R_ELBOW)
     assert f.scale == pytest.approx(1.2, rel=1e-3)
-    assert np.linalg.norm(f.positions - truth, axis=1).max() < 0.01
+    assert (np.linalg.norm(f.positions - truth, axis=1) < KNOWN_ANSWER_TOLERANCE).all()
 
     no_shoulders = hole(no_left, "right_shoulder")
     b.reset()
     f = b.build(lms, no_shoulders, 0.0)
     assert f.accepted and f.anchor == HEAD
     assert f.scale_pair == (L_ELBOW, L_HAND)  # no shoulder depth: elbow-hand
-    assert np.linalg.norm(f.positions - truth, axis=1).max() < 0.01
+    assert (np.linalg.norm(f.positions - truth, axis=1) < KNOWN_ANSWER_TOLERANCE).all()
 
     no_anchor = hole(no_shoulders, "nose")
     b.reset()
@@ -135,7 +136,7 @@ def test_scale_falls_back_to_shoulder_elbow_when_a_shoulder_is_occluded():
     assert not f.valid[[R_SHOULDER, NECK, TORSO]].any()
     ok = f.valid
     assert ok.sum() == N_JOINTS - 3
-    assert np.linalg.norm(f.positions[ok] - expected_world(points)[ok], axis=1).max() < 0.01
+    assert (np.linalg.norm(f.positions[ok] - expected_world(points)[ok], axis=1) < KNOWN_ANSWER_TOLERANCE[ok]).all()
 
 
 def test_no_scale_pair_rejects():
@@ -153,19 +154,25 @@ def test_small_depth_holes_do_not_move_the_anchor():
     d[v - 1, u + 1] = 0.0
     f = builder().build(lms, d, 0.0)
     assert f.accepted and f.anchor == L_SHOULDER
-    assert np.linalg.norm(f.positions - expected_world(points), axis=1).max() < 0.01
+    assert (np.linalg.norm(f.positions - expected_world(points), axis=1) < KNOWN_ANSWER_TOLERANCE).all()
 
 
 def test_scale_about_torso_is_the_thesis_wording():
-    points, lms, depth = scene(mp_scale=1.0)
-    f = builder(scale_about="torso").build(lms, depth, 0.0)
+    """Anchor mode on a zero-thickness body (the thesis's assumptions): MediaPipe's shape placed
+    about the torso instead of the measured anchor."""
+    def thesis_scene(mp_scale):
+        points = body_points()
+        return points, landmarks_from_points(points, INTR, mp_scale), render_depth(INTR, points, skin=False)
+
+    points, lms, depth = thesis_scene(1.0)
+    f = builder(scale_about="torso", depth_mode="anchor").build(lms, depth, 0.0)
     assert np.linalg.norm(f.positions - expected_world(points), axis=1).max() < 0.01
     # with a wrong MediaPipe scale the torso, not the measured anchor, stays put
-    points, lms, depth = scene(mp_scale=1.25)
-    f = builder(scale_about="torso").build(lms, depth, 0.0)
+    points, lms, depth = thesis_scene(1.25)
+    f = builder(scale_about="torso", depth_mode="anchor").build(lms, depth, 0.0)
     err = np.linalg.norm(f.camera_positions[L_SHOULDER] - true_skeleton(points)[L_SHOULDER])
     assert err > 0.02
-    g = builder().build(lms, depth, 0.0)
+    g = builder(depth_mode="anchor").build(lms, depth, 0.0)
     assert np.linalg.norm(g.camera_positions[L_SHOULDER] - true_skeleton(points)[L_SHOULDER]) < 1e-3
 
 
@@ -184,7 +191,7 @@ def test_person_half_out_of_frame_masks_the_missing_side():
     assert not f.valid[gone].any() and np.isnan(f.positions[gone]).all()
     ok = [HEAD, R_SHOULDER, R_ELBOW, R_HAND]
     assert f.valid[ok].all()
-    assert np.linalg.norm(f.positions[ok] - expected_world(points)[ok], axis=1).max() < 0.01
+    assert (np.linalg.norm(f.positions[ok] - expected_world(points)[ok], axis=1) < KNOWN_ANSWER_TOLERANCE[ok]).all()
 
 
 def test_edge_margin_and_visibility_threshold():
@@ -225,15 +232,27 @@ def test_short_measured_limb_is_rejected():
     assert builder(min_limb_length=0.05).build(lms, depth, 0.0).accepted
 
 
-def test_wrong_depth_at_a_scale_joint_trips_the_scale_check():
-    # the right shoulder's depth hits the wall behind the person: an impossible shoulder width
+def test_wrong_depth_at_a_scale_joint_hands_over_then_trips_the_scale_check():
+    # the right shoulder's depth hits the wall behind the person: an impossible shoulder width,
+    # so the next pair (left upper arm) gives the scale and the right shoulder is off the body
     points, lms, depth = scene()
     px = INTR.project(points)
-    u, v = np.round(px[LM["right_shoulder"]]).astype(int)
+
+    def wall(d, name):
+        u, v = np.round(px[LM[name]]).astype(int)
+        d[v - 12 : v + 13, u - 12 : u + 13] = 4.0
+
     d = depth.copy()
-    d[v - 12 : v + 13, u - 12 : u + 13] = 4.0
+    wall(d, "right_shoulder")
     f = builder().build(lms, d, 0.0)
-    assert f.reason == lp.SCALE_OUT_OF_RANGE and f.scale > 2
+    assert f.accepted and f.scale_pair == (L_SHOULDER, L_ELBOW)
+    assert f.sources[R_SHOULDER] == "model:off_body"
+    assert (np.linalg.norm(f.positions - expected_world(points), axis=1) < KNOWN_ANSWER_TOLERANCE).all()
+    # every pair that could give the scale is impossible: rejected, with the first pair's reason
+    for name in ("left_elbow", "right_elbow"):
+        wall(d, name)
+    f = builder().build(lms, d, 0.0)
+    assert f.reason == lp.SCALE_OUT_OF_RANGE and f.scale > 2 and f.scale_pair == (L_SHOULDER, R_SHOULDER)
 
 
 def test_jump_between_consecutive_poses_is_rejected_then_a_new_track_starts():

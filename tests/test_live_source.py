@@ -32,6 +32,7 @@ from hri_gym.humans.live.source import (
     make_live_human,
 )
 from hri_gym.humans.live.synthetic import (
+    KNOWN_ANSWER_TOLERANCE,
     ReplayDetector,
     body_points,
     landmarks_from_points,
@@ -77,7 +78,7 @@ def test_stream_clock_replays_frames_on_the_env_clock_within_1cm():
         seen = human.observe(t)
         assert seen.time == pytest.approx(k / 30)
         assert seen.valid.all() and not seen.camera_covered
-        assert np.linalg.norm(seen.positions - truth[k], axis=1).max() < 0.01
+        assert (np.linalg.norm(seen.positions - truth[k], axis=1) < KNOWN_ANSWER_TOLERANCE).all()
     assert pipe.times.frames == 30  # each frame processed once
     # the body estimate is complete and follows the frames
     np.testing.assert_allclose(human.pose(0.5).positions, human.observe(0.5).positions)

@@ -15,13 +15,20 @@ The stages, each a function or class of its own so it can be tested on synthetic
    x_p2(MediaPipe)|`` for the shoulders, falling back to a shoulder and its elbow, then an elbow
    and its hand; the skeleton is MediaPipe's shape scaled by ``s_f`` about the anchor (about
    the torso with ``scale_about="torso"``, as the thesis words it).
-5. **Checks** (thesis 3.5): camera covered (nobody detected and the depth image mostly too
-   close), scale factor outside ``scale_range``, measured limb shorter than
-   ``min_limb_length``, jump from the previous pose (mean square joint displacement above
-   ``max_jump_mse``). A rejected frame has no valid joint; its reason is counted.
-6. **World frame**: through the :class:`~hri_gym.humans.live.camera.CameraPose`.
+5. **Per-joint depth** (``depth_mode="per_joint"``, the default; beyond the thesis): every
+   observed joint placed by its own depth sample, moved from the skin to the joint's centre,
+   checked against the bones, falling back to the estimate of 4 where the depth is missing or
+   inconsistent (:mod:`~hri_gym.humans.live.depth`). ``depth_mode="anchor"`` is the thesis's
+   method: the estimate of 4 for every joint.
+6. **Checks** (thesis 3.5): camera covered (nobody detected and the depth image mostly too
+   close), scale factor outside ``scale_range`` or measured limb shorter than
+   ``min_limb_length`` for every pair that could give the scale (a foreshortened pair, as the
+   shoulders of a person seen from the side, hands over to the next), jump from the previous
+   pose (mean square joint displacement above ``max_jump_mse``). A rejected frame has no valid
+   joint; its reason is counted.
+7. **World frame**: through the :class:`~hri_gym.humans.live.camera.CameraPose`.
 
-:class:`SkeletonBuilder` does 2-6 with numpy only; :class:`LivePipeline` joins a frame source, a
+:class:`SkeletonBuilder` does 2-7 with numpy only; :class:`LivePipeline` joins a frame source, a
 detector and a builder.
 """
 
@@ -46,6 +53,7 @@ from hri_gym.humans.live.camera import (
     FrameSource,
     Intrinsics,
 )
+from hri_gym.humans.live.depth import BODY_RADII, NOT_OBSERVED, place_joints, surface_to_centre
 from hri_gym.humans.skeleton import (
     HEAD,
     L_ELBOW,
@@ -61,6 +69,7 @@ from hri_gym.humans.skeleton import (
 
 __all__ = [
     "ANCHORS",
+    "DEPTH_MODES",
     "LANDMARK_NAMES",
     "MAPPING",
     "REASONS",
@@ -134,6 +143,8 @@ SCALE_OUT_OF_RANGE = "scale_out_of_range"
 JUMP = "jump"
 REASONS: tuple[str, ...] = (OK, NO_PERSON, COVERED, NO_ANCHOR_DEPTH, NO_SCALE, SHORT_LIMB,
                             SCALE_OUT_OF_RANGE, JUMP)
+#: How joints other than the anchor get their depth (PoseConfig.depth_mode).
+DEPTH_MODES: tuple[str, ...] = ("per_joint", "anchor")
 
 
 def map_landmarks(points: npt.ArrayLike) -> np.ndarray:
@@ -204,6 +215,16 @@ class PoseConfig:
             gives the RealSense no depth at all).
         scale_about: ``"anchor"`` (default: the measured anchor stays where the depth put it) or
             ``"torso"`` (the thesis's wording; moves the anchor when ``s_f != 1``).
+        depth_mode: ``"per_joint"`` (default: each joint from its own depth sample where it is
+            consistent) or ``"anchor"`` (the thesis: one depth sample, MediaPipe's shape).
+        joint_window: side (pixels, odd) of each joint's depth patch in per-joint mode.
+        layer_gap: a jump (m) between sorted depth samples that separates two surfaces (the
+            body and the wall behind, a hand and the torso behind it).
+        bone_tolerance: ``(relative, absolute m)``: how far a joint's distance from its parent
+            may differ from the scaled bone length before its depth is taken as off the body.
+        model_slack: extra tolerance (m) when the parent joint is itself the model estimate.
+        body_radii: ``(9,)`` skin-to-joint distances (m), see
+            :data:`~hri_gym.humans.live.depth.BODY_RADII`.
     """
 
     min_visibility: float = 0.3
@@ -219,6 +240,12 @@ class PoseConfig:
     covered_fraction: float = 0.7
     no_depth_is_close: bool = True
     scale_about: str = "anchor"
+    depth_mode: str = "per_joint"
+    joint_window: int = 7
+    layer_gap: float = 0.05
+    bone_tolerance: tuple[float, float] = (0.2, 0.04)
+    model_slack: float = 0.15
+    body_radii: tuple[float, ...] = tuple(float(r) for r in BODY_RADII)
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, what: str) -> None:
@@ -241,6 +268,17 @@ class PoseConfig:
         check("covered_depth", fin(self.covered_depth) and self.covered_depth > 0, "> 0 m")
         check("covered_fraction", fin(self.covered_fraction) and 0 < self.covered_fraction <= 1, "in (0, 1]")
         check("scale_about", self.scale_about in ("anchor", "torso"), "'anchor' or 'torso'")
+        check("depth_mode", self.depth_mode in DEPTH_MODES, " or ".join(map(repr, DEPTH_MODES)))
+        check("joint_window", isinstance(self.joint_window, int) and self.joint_window >= 1
+              and self.joint_window % 2 == 1, "an odd number of pixels >= 1")
+        check("layer_gap", fin(self.layer_gap) and self.layer_gap > 0, "> 0 m")
+        rel, absolute = self.bone_tolerance
+        check("bone_tolerance", fin(rel) and fin(absolute) and rel >= 0 and absolute >= 0,
+              "(relative >= 0, absolute >= 0 m)")
+        check("model_slack", fin(self.model_slack) and self.model_slack >= 0, ">= 0 m")
+        radii = np.asarray(self.body_radii, dtype=float)
+        check("body_radii", radii.shape == (N_JOINTS,) and bool(np.isfinite(radii).all())
+              and bool((radii >= 0).all()) and bool((radii < 0.3).all()), "9 distances in [0, 0.3) m")
 
 
 @dataclass(frozen=True)
@@ -262,6 +300,9 @@ class SkeletonFrame:
         jump_mse: mean square joint displacement from the previous accepted pose (m^2, NaN
             when there was none to compare with).
         n_people: people the detector found.
+        sources: per joint, where its position came from: ``"depth"`` (its own depth sample),
+            ``"model"`` (the anchored, scaled MediaPipe estimate; ``"model:hole"`` or
+            ``"model:off_body"`` say why per-joint depth was not used), or ``"none"``.
     """
 
     time: float
@@ -277,6 +318,7 @@ class SkeletonFrame:
     limb_length: float = math.nan
     jump_mse: float = math.nan
     n_people: int = 0
+    sources: tuple[str, ...] = (NOT_OBSERVED,) * N_JOINTS
 
     @property
     def accepted(self) -> bool:
@@ -403,14 +445,17 @@ class SkeletonBuilder:
             """Camera-frame position of joint ``j`` from its pixel and depth (None: no depth)."""
             if j not in depth_cache:
                 z = self.depth_at(depth, pixels9[j]) if observed[j] else math.nan
-                depth_cache[j] = None if math.isnan(z) else self.intrinsics.deproject(pixels9[j], z)
+                p = None if math.isnan(z) else self.intrinsics.deproject(pixels9[j], z)
+                if p is not None and cfg.depth_mode == "per_joint":  # the joint's centre, not its skin
+                    p = surface_to_centre(p, cfg.body_radii[j])
+                depth_cache[j] = p
             return depth_cache[j]
 
         anchor = next((j for j in ANCHORS if measured(j) is not None), -1)
         if anchor < 0:
             return _empty_frame(t, NO_ANCHOR_DEPTH, pixels9, **extra)
         extra["anchor"] = anchor
-        pair, limb, scale = (-1, -1), math.nan, math.nan
+        failure, pair, limb, scale = "", (-1, -1), math.nan, math.nan
         for a, b in SCALE_PAIRS:
             pa, pb = measured(a), measured(b)
             if pa is None or pb is None:
@@ -418,16 +463,22 @@ class SkeletonBuilder:
             model = float(np.linalg.norm(world9[a] - world9[b]))
             if model < 1e-6:
                 continue
-            pair, limb = (a, b), float(np.linalg.norm(pa - pb))
-            scale = limb / model
-            break
+            limb_ab = float(np.linalg.norm(pa - pb))
+            scale_ab = limb_ab / model
+            if limb_ab < cfg.min_limb_length:
+                why = SHORT_LIMB
+            elif not (cfg.scale_range[0] <= scale_ab <= cfg.scale_range[1]):
+                why = SCALE_OUT_OF_RANGE
+            else:
+                failure, pair, limb, scale = "", (a, b), limb_ab, scale_ab
+                break
+            if not failure:  # the first pair's failure is the one reported
+                failure, pair, limb, scale = why, (a, b), limb_ab, scale_ab
         extra.update(scale=scale, scale_pair=pair, limb_length=limb)
         if pair[0] < 0:
             return _empty_frame(t, NO_SCALE, pixels9, **extra)
-        if limb < cfg.min_limb_length:
-            return _empty_frame(t, SHORT_LIMB, pixels9, **extra)
-        if not (cfg.scale_range[0] <= scale <= cfg.scale_range[1]):
-            return _empty_frame(t, SCALE_OUT_OF_RANGE, pixels9, **extra)
+        if failure:
+            return _empty_frame(t, failure, pixels9, **extra)
 
         anchor_cam = measured(anchor)
         assert anchor_cam is not None
@@ -436,6 +487,17 @@ class SkeletonBuilder:
         else:  # thesis wording: the torso stays where the unscaled skeleton put it
             torso_cam = anchor_cam + (world9[TORSO] - world9[anchor])
             cam = torso_cam + scale * (world9 - world9[TORSO])
+        if cfg.depth_mode == "per_joint":
+            placed = place_joints(
+                cam, pixels9, observed, depth, self.intrinsics, anchor, window=cfg.joint_window,
+                depth_range=cfg.depth_range, min_fraction=cfg.min_depth_fraction, layer_gap=cfg.layer_gap,
+                bone_tolerance=cfg.bone_tolerance, model_slack=cfg.model_slack,
+                radii=np.asarray(cfg.body_radii),
+            )
+            cam, sources = placed.positions, placed.sources
+        else:
+            sources = tuple("model" if o else NOT_OBSERVED for o in observed)
+        extra["sources"] = sources
         world = self.camera_pose.to_world(cam)
 
         if self._last_positions is not None and t - self._last_time <= cfg.jump_reset_s:

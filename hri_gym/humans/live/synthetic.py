@@ -17,10 +17,14 @@ import numpy as np
 import numpy.typing as npt
 
 from hri_gym.humans.live.camera import Intrinsics
+from hri_gym.humans.live.depth import BODY_RADII
 from hri_gym.humans.live.pose import N_LANDMARKS, Landmarks, map_landmarks
+from hri_gym.humans.skeleton import L_ELBOW, L_HAND, L_SHOULDER, TORSO
 
 __all__ = [
     "BODY_LANDMARKS",
+    "KNOWN_ANSWER_TOLERANCE",
+    "LANDMARK_RADII",
     "ReplayDetector",
     "body_points",
     "landmarks_from_points",
@@ -53,6 +57,23 @@ BODY_LANDMARKS = np.array(
     ]
 )
 assert BODY_LANDMARKS.shape == (N_LANDMARKS, 3)
+
+
+#: Skin-to-landmark distance (m) of each of the 33 landmarks for :func:`render_depth`: face
+#: landmarks lie on the skin; shoulders, elbows and hands use the joints' :data:`BODY_RADII`
+#: (wrists and fingers as the hand); hips, knees and feet the trunk's and a limb's.
+LANDMARK_RADII = np.zeros(N_LANDMARKS)
+LANDMARK_RADII[[11, 12]] = BODY_RADII[L_SHOULDER]
+LANDMARK_RADII[[13, 14]] = BODY_RADII[L_ELBOW]
+LANDMARK_RADII[15:23] = BODY_RADII[L_HAND]
+LANDMARK_RADII[[23, 24]] = BODY_RADII[TORSO]
+LANDMARK_RADII[25:33] = BODY_RADII[L_ELBOW]
+
+
+#: How close (m, per joint) the skeleton builder lands to the known answer on
+#: :func:`render_depth`'s scenes: 1 cm, but 3 cm for the hands, whose depth patch also sees the
+#: thumb and fingers (up to 3 cm nearer the camera than the hand's point, as on a real hand).
+KNOWN_ANSWER_TOLERANCE = np.array([0.01] * 7 + [0.03, 0.03])
 
 
 def body_points(
@@ -105,19 +126,29 @@ def render_depth(
     radius_px: float = 10.0,
     background: float = 4.0,
     which: Sequence[int] | None = None,
+    skin: bool = True,
 ) -> np.ndarray:
     """``(H, W)`` float32 depth: ``background`` metres everywhere, and a disc of ``radius_px``
-    around each point's pixel holding that point's depth (nearer points drawn over farther).
+    around each point's pixel holding the depth a camera sees there (nearer drawn over farther).
 
     Args:
         points: ``(N, 3)`` camera-frame points.
         which: indices of the points to draw (default: all).
+        skin: the skin in front of each landmark (33 points: :data:`LANDMARK_RADII` nearer
+            along the viewing ray), as a depth camera sees a body; False: the point's own depth
+            (a body of zero thickness, what the thesis's anchor assumes).
     """
     p = np.asarray(points, dtype=float)
     idx = np.arange(len(p)) if which is None else np.asarray(which)
     depth = np.full((intrinsics.height, intrinsics.width), background, dtype=np.float32)
     uv = intrinsics.project(p[idx])
-    order = np.argsort(-p[idx, 2])
+    z = p[idx, 2].copy()
+    if skin:
+        if len(p) != N_LANDMARKS:
+            raise ValueError(f"skin=True needs the 33 landmarks; got {len(p)} points (pass skin=False)")
+        dist = np.linalg.norm(p[idx], axis=1)
+        z *= (dist - LANDMARK_RADII[idx]) / dist
+    order = np.argsort(-z)
     r = math.ceil(radius_px)
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     disc = xx**2 + yy**2 <= radius_px**2
@@ -127,7 +158,7 @@ def render_depth(
         u, v = round(float(uv[k, 0])), round(float(uv[k, 1]))
         ys, xs = yy[disc] + v, xx[disc] + u
         inside = (xs >= 0) & (xs < intrinsics.width) & (ys >= 0) & (ys < intrinsics.height)
-        depth[ys[inside], xs[inside]] = p[idx[k], 2]
+        depth[ys[inside], xs[inside]] = z[k]
     return depth
 
 

@@ -1,0 +1,224 @@
+"""Per-joint depth: every visible joint placed by the aligned depth image, not only the anchor.
+
+The thesis (3.4) takes one depth sample (the anchor, a shoulder) and places every other joint
+by MediaPipe's relative 3D landmarks, scaled by eq. 3.1. Those landmarks are weak along the
+optical axis: on real people the hands come out 0.2-0.47 m off, almost all of it in depth.
+Here each observed joint gets its own depth:
+
+1. **Samples.** The valid depth values in a ``window x window`` patch around the joint's pixel
+   (values outside ``depth_range`` are no measurement). Too few valid values: a **hole**.
+2. **Layers.** The sorted values are split where two neighbours differ by more than
+   ``layer_gap``: at a body's edge the patch holds the body and the wall behind it; where a
+   hand is in front of the torso, the torso's patch holds the hand and the torso. Each layer
+   with enough samples is a candidate surface (its median).
+3. **Surface to centre.** A depth camera sees the skin, the joint is inside: each candidate is
+   moved away from the camera along the pixel's ray by the joint's body radius
+   (:data:`BODY_RADII`).
+4. **Consistency.** Joints are placed outward from the anchor along the bones
+   (:data:`BONES`). A candidate is kept only when its distance to the joint's already placed
+   parent matches the bone's length in the scaled MediaPipe skeleton (within
+   ``bone_tolerance``); of several, the best match. None matches: the sample fell **off the
+   body** (the wall behind an edge, a hand over the torso's pixel), and the joint keeps the
+   anchored and scaled MediaPipe estimate (the thesis's).
+
+Each joint's source is reported: :data:`FROM_DEPTH`, or :data:`FROM_MODEL` with the reason
+(:data:`HOLE`, :data:`OFF_BODY`), or :data:`NOT_OBSERVED`.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hri_gym.humans.live.camera import Intrinsics
+from hri_gym.humans.skeleton import (
+    HEAD,
+    L_ELBOW,
+    L_HAND,
+    L_SHOULDER,
+    N_JOINTS,
+    NECK,
+    R_ELBOW,
+    R_HAND,
+    R_SHOULDER,
+    SEGMENTS,
+    TORSO,
+)
+
+__all__ = [
+    "BODY_RADII",
+    "BONES",
+    "FROM_DEPTH",
+    "FROM_MODEL",
+    "HOLE",
+    "NOT_OBSERVED",
+    "OFF_BODY",
+    "JointDepth",
+    "depth_layers",
+    "place_joints",
+    "surface_to_centre",
+]
+
+#: Distance (m) from the skin a camera sees in front of each joint to the joint's point, per
+#: joint in :data:`~hri_gym.humans.skeleton.JOINT_NAMES` order. Adult anthropometry, rounded:
+#: the trunk is about 0.22 m deep front to back (torso point at its middle); the base of the
+#: neck about 0.12 m; the shoulder joint sits about 6 cm behind the front of the deltoid, the
+#: elbow about 4 cm behind the skin of the arm; a hand is about 3 cm thick; the head point is
+#: MediaPipe's nose landmark, on the skin already.
+BODY_RADII = np.array([0.11, 0.06, 0.0, 0.06, 0.06, 0.04, 0.04, 0.015, 0.015])
+#: The bones joints are placed along, outward from the anchor (the 7 segments, and torso-neck).
+BONES: tuple[tuple[int, int], ...] = (*SEGMENTS, (TORSO, NECK))
+
+FROM_DEPTH = "depth"
+FROM_MODEL = "model"
+NOT_OBSERVED = "none"
+HOLE = "hole"
+OFF_BODY = "off_body"
+
+_NEIGHBOURS: dict[int, list[int]] = {j: [] for j in range(N_JOINTS)}
+for _a, _b in BONES:
+    _NEIGHBOURS[_a].append(_b)
+    _NEIGHBOURS[_b].append(_a)
+assert {HEAD, L_ELBOW, L_HAND, L_SHOULDER, R_ELBOW, R_HAND, R_SHOULDER, NECK, TORSO} == set(_NEIGHBOURS)
+
+
+def depth_layers(
+    depth: np.ndarray,
+    pixel: np.ndarray,
+    window: int,
+    depth_range: tuple[float, float],
+    min_fraction: float,
+    layer_gap: float,
+    min_layer_fraction: float = 0.2,
+) -> list[tuple[float, int]] | None:
+    """Candidate surfaces ``(median depth m, samples)``, nearest first, in the
+    ``window x window`` patch around ``pixel`` ``(u, v)``; None for a hole (fewer than
+    ``min_fraction`` of the patch valid, or the pixel outside the image). A layer needs
+    ``min_layer_fraction`` of the valid samples."""
+    if not np.isfinite(pixel).all():
+        return None
+    h, w = depth.shape
+    u, v = round(float(pixel[0])), round(float(pixel[1]))
+    if not (0 <= u < w and 0 <= v < h):
+        return None
+    r = window // 2
+    patch = depth[max(v - r, 0) : v + r + 1, max(u - r, 0) : u + r + 1]
+    near, far = depth_range
+    good = np.sort(patch[(patch > near) & (patch < far)], axis=None)
+    if good.size == 0 or good.size < min_fraction * window * window:
+        return None
+    cuts = np.flatnonzero(np.diff(good) > layer_gap) + 1
+    need = max(min_layer_fraction * good.size, 1)
+    return [(float(np.median(layer)), int(layer.size)) for layer in np.split(good, cuts) if layer.size >= need]
+
+
+def surface_to_centre(point: np.ndarray, radius: float) -> np.ndarray:
+    """``point`` ``(3,)`` (camera frame, m) moved ``radius`` m further along its viewing ray."""
+    norm = float(np.linalg.norm(point))
+    return point * ((norm + radius) / norm) if norm > 0 else point
+
+
+@dataclass(frozen=True)
+class JointDepth:
+    """The outcome of :func:`place_joints`.
+
+    Attributes:
+        positions: ``(9, 3)`` camera-frame joints (m): from depth where :attr:`sources` says
+            :data:`FROM_DEPTH`, else the model estimate it was given.
+        sources: per joint, :data:`FROM_DEPTH`, ``"model:hole"``, ``"model:off_body"`` or
+            :data:`NOT_OBSERVED`.
+    """
+
+    positions: np.ndarray
+    sources: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if self.positions.shape != (N_JOINTS, 3) or len(self.sources) != N_JOINTS:
+            raise ValueError(f"JointDepth needs positions (9, 3) and 9 sources; got {self.positions.shape}, "
+                             f"{len(self.sources)}")
+
+    @property
+    def from_depth(self) -> np.ndarray:
+        """``(9,)`` True where the joint's position came from the depth image."""
+        return np.array([s == FROM_DEPTH for s in self.sources])
+
+
+def place_joints(
+    model: np.ndarray,
+    pixels: np.ndarray,
+    observed: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: Intrinsics,
+    anchor: int,
+    *,
+    window: int,
+    depth_range: tuple[float, float],
+    min_fraction: float,
+    layer_gap: float,
+    bone_tolerance: tuple[float, float],
+    model_slack: float,
+    radii: np.ndarray = BODY_RADII,
+) -> JointDepth:
+    """Per-joint depth (module docstring) for one frame.
+
+    Args:
+        model: ``(9, 3)`` the anchored and scaled MediaPipe estimate (camera frame, m); its bone
+            lengths are the expected ones, and it is the fallback.
+        pixels: ``(9, 2)`` the joints' pixels; observed: ``(9,)`` which joints are seen.
+        anchor: the joint placed first (its dominant depth layer); -1: none (all from model).
+        bone_tolerance: ``(relative, absolute)``: a candidate's distance to its parent may differ
+            from the bone length by ``max(relative * length, absolute)`` m.
+        model_slack: extra tolerance (m) when the parent itself is the model estimate.
+    """
+    out = model.astype(float, copy=True)
+    sources = [NOT_OBSERVED] * N_JOINTS
+    placed_by_depth = np.zeros(N_JOINTS, dtype=bool)
+
+    def candidates(j: int) -> list[tuple[np.ndarray, int]] | None:
+        layers = depth_layers(depth, pixels[j], window, depth_range, min_fraction, layer_gap)
+        if layers is None:
+            return None
+        return [(surface_to_centre(intrinsics.deproject(pixels[j], z), float(radii[j])), n) for z, n in layers]
+
+    order: list[tuple[int, int]] = []  # (joint, parent), breadth first from the anchor
+    if anchor >= 0:
+        seen, todo = {anchor}, deque([anchor])
+        order.append((anchor, -1))
+        while todo:
+            j = todo.popleft()
+            for k in _NEIGHBOURS[j]:
+                if k not in seen:
+                    seen.add(k)
+                    order.append((k, j))
+                    todo.append(k)
+    for j, parent in order:
+        if not observed[j]:
+            continue
+        cands = candidates(j)
+        if cands is None:
+            sources[j] = f"{FROM_MODEL}:{HOLE}"
+            continue
+        if not cands:
+            sources[j] = f"{FROM_MODEL}:{OFF_BODY}"
+            continue
+        if parent < 0:  # the anchor: the surface most of its patch sees
+            best = max(cands, key=lambda c: c[1])[0]
+        else:
+            length = float(np.linalg.norm(model[j] - model[parent]))
+            rel, absolute = bone_tolerance
+            tol = max(rel * length, absolute) + (0.0 if placed_by_depth[parent] else model_slack)
+            errors = [abs(float(np.linalg.norm(c - out[parent])) - length) for c, _ in cands]
+            k = int(np.argmin(errors))
+            if errors[k] > tol:
+                sources[j] = f"{FROM_MODEL}:{OFF_BODY}"
+                continue
+            best = cands[k][0]
+        out[j] = best
+        placed_by_depth[j] = True
+        sources[j] = FROM_DEPTH
+    for j in range(N_JOINTS):
+        if observed[j] and sources[j] == NOT_OBSERVED:  # not reached from the anchor
+            sources[j] = f"{FROM_MODEL}:{OFF_BODY}"
+    return JointDepth(out, tuple(sources))
