@@ -15,11 +15,13 @@ Here each observed joint gets its own depth:
    moved away from the camera along the pixel's ray by the joint's body radius
    (:data:`BODY_RADII`).
 4. **Consistency.** Joints are placed outward from the anchor along the bones
-   (:data:`BONES`). A candidate is kept only when its distance to the joint's already placed
-   parent matches the bone's length in the scaled MediaPipe skeleton (within
-   ``bone_tolerance``); of several, the best match. None matches: the sample fell **off the
-   body** (the wall behind an edge, a hand over the torso's pixel), and the joint keeps the
-   anchored and scaled MediaPipe estimate (the thesis's).
+   (:data:`BONES`). A candidate is kept only when its depth is within ``model_tolerance`` of
+   the MediaPipe estimate's (a loose prior, :data:`MODEL_DEPTH_TOLERANCE`: it catches a far
+   shoulder whose pixel sees the near one, a torso pixel covered by an arm) and its distance
+   to the joint's already placed parent matches the bone's length in the scaled MediaPipe
+   skeleton (within ``bone_tolerance``); of several, the best match. None matches: the sample
+   fell **off the body** (the wall behind an edge, a hand over the torso's pixel), and the
+   joint keeps the anchored and scaled MediaPipe estimate (the thesis's).
 
 Each joint's source is reported: :data:`FROM_DEPTH`, or :data:`FROM_MODEL` with the reason
 (:data:`HOLE`, :data:`OFF_BODY`), or :data:`NOT_OBSERVED`.
@@ -27,6 +29,7 @@ Each joint's source is reported: :data:`FROM_DEPTH`, or :data:`FROM_MODEL` with 
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -53,21 +56,32 @@ __all__ = [
     "FROM_DEPTH",
     "FROM_MODEL",
     "HOLE",
+    "MODEL_DEPTH_TOLERANCE",
     "NOT_OBSERVED",
     "OFF_BODY",
+    "TORSO_HALF_WIDTH",
     "JointDepth",
     "depth_layers",
     "place_joints",
     "surface_to_centre",
+    "torso_radius",
 ]
 
 #: Distance (m) from the skin a camera sees in front of each joint to the joint's point, per
 #: joint in :data:`~hri_gym.humans.skeleton.JOINT_NAMES` order. Adult anthropometry, rounded:
-#: the trunk is about 0.22 m deep front to back (torso point at its middle); the base of the
+#: the trunk is about 0.22 m deep front to back (torso point at its middle; seen from the side,
+#: see :func:`torso_radius`); the base of the
 #: neck about 0.12 m; the shoulder joint sits about 6 cm behind the front of the deltoid, the
 #: elbow about 4 cm behind the skin of the arm; a hand is about 3 cm thick; the head point is
 #: MediaPipe's nose landmark, on the skin already.
 BODY_RADII = np.array([0.11, 0.06, 0.0, 0.06, 0.06, 0.04, 0.04, 0.015, 0.015])
+#: How far (m) a joint's depth may lie from the anchored MediaPipe estimate's, per joint: about
+#: three times the spread of MediaPipe's relative depth on real people (DESIGN.md, "Measured
+#: facts": hands 0.2-0.47 m off): tight on the trunk and head, loose on the arms.
+MODEL_DEPTH_TOLERANCE = np.array([0.1, 0.1, 0.2, 0.1, 0.1, 0.35, 0.35, 0.5, 0.5])
+#: Half the width (m) of an adult trunk, left to right: seen from the side, the torso point is
+#: this far behind the skin (:data:`BODY_RADII` holds the front-to-back half depth).
+TORSO_HALF_WIDTH = 0.17
 #: The bones joints are placed along, outward from the anchor (the 7 segments, and torso-neck).
 BONES: tuple[tuple[int, int], ...] = (*SEGMENTS, (TORSO, NECK))
 
@@ -120,6 +134,20 @@ def surface_to_centre(point: np.ndarray, radius: float) -> np.ndarray:
     return point * ((norm + radius) / norm) if norm > 0 else point
 
 
+def torso_radius(left_shoulder: np.ndarray, right_shoulder: np.ndarray, front: float,
+                 half_width: float = TORSO_HALF_WIDTH) -> float:
+    """Skin-to-centre distance (m) of the trunk along the camera's view of it: an ellipse of
+    half depth ``front`` and half width ``half_width``, turned as the shoulder line is."""
+    across = right_shoulder - left_shoulder
+    mid = 0.5 * (left_shoulder + right_shoulder)
+    n_across, n_mid = float(np.linalg.norm(across)), float(np.linalg.norm(mid))
+    if n_across < 1e-6 or n_mid < 1e-6:
+        return front
+    sin_phi = abs(float(across @ mid)) / (n_across * n_mid)  # the view along the shoulder line: 1
+    cos_phi = math.sqrt(max(1.0 - sin_phi**2, 0.0))
+    return front * half_width / math.hypot(half_width * cos_phi, front * sin_phi)
+
+
 @dataclass(frozen=True)
 class JointDepth:
     """The outcome of :func:`place_joints`.
@@ -160,6 +188,7 @@ def place_joints(
     bone_tolerance: tuple[float, float],
     model_slack: float,
     radii: np.ndarray = BODY_RADII,
+    model_tolerance: np.ndarray = MODEL_DEPTH_TOLERANCE,
 ) -> JointDepth:
     """Per-joint depth (module docstring) for one frame.
 
@@ -171,6 +200,7 @@ def place_joints(
         bone_tolerance: ``(relative, absolute)``: a candidate's distance to its parent may differ
             from the bone length by ``max(relative * length, absolute)`` m.
         model_slack: extra tolerance (m) when the parent itself is the model estimate.
+        model_tolerance: ``(9,)`` how far (m) each joint's depth may lie from the model's.
     """
     out = model.astype(float, copy=True)
     sources = [NOT_OBSERVED] * N_JOINTS
@@ -180,7 +210,10 @@ def place_joints(
         layers = depth_layers(depth, pixels[j], window, depth_range, min_fraction, layer_gap)
         if layers is None:
             return None
-        return [(surface_to_centre(intrinsics.deproject(pixels[j], z), float(radii[j])), n) for z, n in layers]
+        r = float(radii[j])
+        if j == TORSO:  # deeper seen from the side: turn the trunk's ellipse with the shoulders
+            r = torso_radius(out[L_SHOULDER], out[R_SHOULDER], r)
+        return [(surface_to_centre(intrinsics.deproject(pixels[j], z), r), n) for z, n in layers]
 
     order: list[tuple[int, int]] = []  # (joint, parent), breadth first from the anchor
     if anchor >= 0:
@@ -200,6 +233,8 @@ def place_joints(
         if cands is None:
             sources[j] = f"{FROM_MODEL}:{HOLE}"
             continue
+        if parent >= 0:
+            cands = [c for c in cands if abs(float(c[0][2] - model[j, 2])) <= model_tolerance[j]]
         if not cands:
             sources[j] = f"{FROM_MODEL}:{OFF_BODY}"
             continue

@@ -53,7 +53,13 @@ from hri_gym.humans.live.camera import (
     FrameSource,
     Intrinsics,
 )
-from hri_gym.humans.live.depth import BODY_RADII, NOT_OBSERVED, place_joints, surface_to_centre
+from hri_gym.humans.live.depth import (
+    BODY_RADII,
+    MODEL_DEPTH_TOLERANCE,
+    NOT_OBSERVED,
+    place_joints,
+    surface_to_centre,
+)
 from hri_gym.humans.skeleton import (
     HEAD,
     L_ELBOW,
@@ -225,6 +231,11 @@ class PoseConfig:
         model_slack: extra tolerance (m) when the parent joint is itself the model estimate.
         body_radii: ``(9,)`` skin-to-joint distances (m), see
             :data:`~hri_gym.humans.live.depth.BODY_RADII`.
+        hidden_visibility: in per-joint mode, a joint seen with less visibility than this is
+            probably hidden behind another body part (MediaPipe gives visible joints about 0.99):
+            it is the anchor or gives the scale only when no unhidden joint can.
+        model_depth_tolerance: ``(9,)`` how far (m) a joint's measured depth may lie from the
+            MediaPipe estimate's, see :data:`~hri_gym.humans.live.depth.MODEL_DEPTH_TOLERANCE`.
     """
 
     min_visibility: float = 0.3
@@ -246,6 +257,8 @@ class PoseConfig:
     bone_tolerance: tuple[float, float] = (0.2, 0.04)
     model_slack: float = 0.15
     body_radii: tuple[float, ...] = tuple(float(r) for r in BODY_RADII)
+    model_depth_tolerance: tuple[float, ...] = tuple(float(r) for r in MODEL_DEPTH_TOLERANCE)
+    hidden_visibility: float = 0.75
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, what: str) -> None:
@@ -279,6 +292,9 @@ class PoseConfig:
         radii = np.asarray(self.body_radii, dtype=float)
         check("body_radii", radii.shape == (N_JOINTS,) and bool(np.isfinite(radii).all())
               and bool((radii >= 0).all()) and bool((radii < 0.3).all()), "9 distances in [0, 0.3) m")
+        check("hidden_visibility", fin(self.hidden_visibility) and 0 <= self.hidden_visibility <= 1, "in [0, 1]")
+        tol = np.asarray(self.model_depth_tolerance, dtype=float)
+        check("model_depth_tolerance", tol.shape == (N_JOINTS,) and bool((tol > 0).all()), "9 distances > 0 m")
 
 
 @dataclass(frozen=True)
@@ -380,6 +396,7 @@ class SkeletonBuilder:
         """Forget the previous pose (a new track) and the counts."""
         self._last_positions: np.ndarray | None = None
         self._last_valid: np.ndarray | None = None
+        self._last_from_depth = np.zeros(N_JOINTS, dtype=bool)
         self._last_time = -math.inf
         self.counts.clear()
 
@@ -451,12 +468,18 @@ class SkeletonBuilder:
                 depth_cache[j] = p
             return depth_cache[j]
 
-        anchor = next((j for j in ANCHORS if measured(j) is not None), -1)
+        anchors, pairs = ANCHORS, SCALE_PAIRS
+        if cfg.depth_mode == "per_joint":  # hidden joints last: their pixels see another body part
+            vis = np.array([landmarks.visibility[_MEMBERS[j]].min() for j in range(N_JOINTS)])
+            hidden = vis < cfg.hidden_visibility
+            anchors = tuple(sorted(ANCHORS, key=lambda j: bool(hidden[j])))
+            pairs = tuple(sorted(SCALE_PAIRS, key=lambda ab: bool(hidden[ab[0]] or hidden[ab[1]])))
+        anchor = next((j for j in anchors if measured(j) is not None), -1)
         if anchor < 0:
             return _empty_frame(t, NO_ANCHOR_DEPTH, pixels9, **extra)
         extra["anchor"] = anchor
         failure, pair, limb, scale = "", (-1, -1), math.nan, math.nan
-        for a, b in SCALE_PAIRS:
+        for a, b in pairs:
             pa, pb = measured(a), measured(b)
             if pa is None or pb is None:
                 continue
@@ -492,7 +515,7 @@ class SkeletonBuilder:
                 cam, pixels9, observed, depth, self.intrinsics, anchor, window=cfg.joint_window,
                 depth_range=cfg.depth_range, min_fraction=cfg.min_depth_fraction, layer_gap=cfg.layer_gap,
                 bone_tolerance=cfg.bone_tolerance, model_slack=cfg.model_slack,
-                radii=np.asarray(cfg.body_radii),
+                radii=np.asarray(cfg.body_radii), model_tolerance=np.asarray(cfg.model_depth_tolerance),
             )
             cam, sources = placed.positions, placed.sources
         else:
@@ -501,7 +524,12 @@ class SkeletonBuilder:
         world = self.camera_pose.to_world(cam)
 
         if self._last_positions is not None and t - self._last_time <= cfg.jump_reset_s:
+            from_depth = np.array([s == "depth" for s in sources])
             both = observed & self._last_valid
+            # A joint whose source changed (depth <-> model) moves by the two estimates'
+            # difference, not by the person's motion: compared only when no joint kept its source.
+            same = both & (from_depth == self._last_from_depth)
+            both = same if same.any() else both
             if both.any():
                 mse = float(np.mean(np.sum((world[both] - self._last_positions[both]) ** 2, axis=1)))
                 extra["jump_mse"] = mse
@@ -510,6 +538,7 @@ class SkeletonBuilder:
         positions = np.where(observed[:, None], world, np.nan)
         camera_positions = np.where(observed[:, None], cam, np.nan)
         self._last_positions, self._last_valid, self._last_time = world, observed, t
+        self._last_from_depth = np.array([s == "depth" for s in sources])
         return SkeletonFrame(
             time=t, positions=positions, valid=observed.copy(), camera_positions=camera_positions,
             pixels=pixels9, reason=OK, **extra,

@@ -25,11 +25,20 @@ __all__ = [
     "BODY_LANDMARKS",
     "KNOWN_ANSWER_TOLERANCE",
     "LANDMARK_RADII",
+    "SCENE_FAMILIES",
+    "WORLD_DEPTH_SD",
     "ReplayDetector",
+    "add_depth_noise",
+    "body_capsules",
     "body_points",
+    "detector_errors",
     "landmarks_from_points",
     "paste_image",
+    "pose_arm",
+    "render_body",
     "render_depth",
+    "scene_family",
+    "seated",
     "true_skeleton",
 ]
 
@@ -202,3 +211,240 @@ class ReplayDetector:
 
     def close(self) -> None:
         pass
+
+
+# --------------------------------------------------------------------------------------------
+# A body with a surface: capsules around the landmarks, ray cast into a depth image
+# --------------------------------------------------------------------------------------------
+
+_L = {name: i for i, name in enumerate((
+    "nose", "l_eye_in", "l_eye", "l_eye_out", "r_eye_in", "r_eye", "r_eye_out", "l_ear", "r_ear",
+    "mouth_l", "mouth_r", "l_sh", "r_sh", "l_el", "r_el", "l_wr", "r_wr", "l_pinky", "r_pinky",
+    "l_index", "r_index", "l_thumb", "r_thumb", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle",
+    "r_ankle", "l_heel", "r_heel", "l_foot", "r_foot"))}
+
+
+def body_capsules(points: npt.ArrayLike) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The surface of a simplified adult body around 33 landmarks ``(33, 3)`` (m): capsules
+    ``(start (3,), end (3,), radius m)``; a sphere has start == end.
+
+    Sizes (adult anthropometry, rounded): head sphere 0.095 m about the ears' midpoint with
+    the nose on its skin; neck 0.06; shoulder caps 0.06; upper arm and elbow 0.04; forearm
+    0.033; hand 0.015 (two capsules, wrist to index and to pinky) and thumb 0.012; trunk three
+    vertical capsules, the middle one 0.11 (0.22 m deep) from 0.12 m below the shoulders' midpoint
+    to the hips' midpoint, the sides 0.09 from 0.08 m beside the midline below the shoulders
+    (about 0.34 m across the chest) to each hip; thigh 0.07,
+    shank 0.05. At each joint's pixel in a frontal view the nearest skin is then the joint's
+    :data:`~hri_gym.humans.live.depth.BODY_RADII` in front of it: this body checks the method
+    (layers, occlusion, fallbacks, noise), not the radii's anatomy.
+    """
+    p = np.asarray(points, dtype=float)
+    if p.shape != (N_LANDMARKS, 3):
+        raise ValueError(f"body_capsules needs (33, 3) landmarks; got {p.shape}")
+    g = {k: p[i] for k, i in _L.items()}
+    neck = 0.5 * (g["l_sh"] + g["r_sh"])
+    hip = 0.5 * (g["l_hip"] + g["r_hip"])
+    up = neck - hip
+    up /= np.linalg.norm(up)
+    head = 0.5 * (g["l_ear"] + g["r_ear"])
+    face = g["nose"] - head
+    nose_centre = g["nose"] - 0.012 * face / max(float(np.linalg.norm(face)), 1e-9)
+    caps: list[tuple[np.ndarray, np.ndarray, float]] = [
+        (head, head, 0.095), (nose_centre, nose_centre, 0.012), (neck, head - 0.05 * up, 0.06),
+        (neck - 0.12 * up, hip, 0.11),
+    ]
+    for s in ("l", "r"):
+        sh, el, wr = g[f"{s}_sh"], g[f"{s}_el"], g[f"{s}_wr"]
+        inward = neck - sh
+        side_top = sh + 0.58 * inward - 0.12 * up
+        caps += [
+            (sh, sh, 0.06), (sh, el, 0.04), (el, el, 0.04), (el, wr, 0.033),
+            (wr, g[f"{s}_index"], 0.015), (wr, g[f"{s}_pinky"], 0.015), (wr, g[f"{s}_thumb"], 0.012),
+            (side_top, g[f"{s}_hip"], 0.09),
+            (g[f"{s}_hip"], g[f"{s}_knee"], 0.07), (g[f"{s}_knee"], g[f"{s}_ankle"], 0.05),
+        ]
+    return caps
+
+
+def render_body(
+    intrinsics: Intrinsics,
+    points: npt.ArrayLike,
+    background: float = 4.0,
+    capsules: Sequence[tuple[np.ndarray, np.ndarray, float]] | None = None,
+) -> np.ndarray:
+    """``(H, W)`` float32 depth (m along the optical axis) of the body surface of
+    :func:`body_capsules` around camera-frame landmarks ``points`` ``(33, 3)``, ray cast per
+    pixel, before a wall at ``background`` m."""
+    caps = body_capsules(points) if capsules is None else list(capsules)
+    h, w = intrinsics.height, intrinsics.width
+    depth = np.full((h, w), float(background))
+    for a, b, r in caps:
+        length = float(np.linalg.norm(b - a))
+        n = math.ceil(length / (r / 3)) + 1  # sphere sweep, < 1 mm from the capsule
+        centres = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        if (centres[:, 2] <= r).any():
+            continue  # at or behind the camera
+        uv = intrinsics.project(centres)
+        pad_u = intrinsics.fx * r / (centres[:, 2] - r)
+        pad_v = intrinsics.fy * r / (centres[:, 2] - r)
+        u0, u1 = int(max(math.floor((uv[:, 0] - pad_u).min()), 0)), int(min(math.ceil((uv[:, 0] + pad_u).max()), w - 1))
+        v0, v1 = int(max(math.floor((uv[:, 1] - pad_v).min()), 0)), int(min(math.ceil((uv[:, 1] + pad_v).max()), h - 1))
+        if u0 > u1 or v0 > v1:
+            continue
+        vv, uu = np.mgrid[v0 : v1 + 1, u0 : u1 + 1]
+        rays = np.stack(((uu - intrinsics.cx) / intrinsics.fx, (vv - intrinsics.cy) / intrinsics.fy,
+                         np.ones(uu.shape)), axis=-1)
+        rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+        s = rays @ centres.T  # (..., n) distance along each ray to each centre's foot point
+        disc = s**2 - (np.sum(centres**2, axis=1) - r * r)
+        t = np.where(disc >= 0, s - np.sqrt(np.maximum(disc, 0.0)), np.inf).min(axis=-1)
+        z = t * rays[..., 2]
+        patch = depth[v0 : v1 + 1, u0 : u1 + 1]
+        np.minimum(patch, z, out=patch)
+    return depth.astype(np.float32)
+
+
+def add_depth_noise(depth: np.ndarray, rng: np.random.Generator, rms_at_1m: float = 0.0042,
+                    dropout: float = 0.02, edge_dropout: float = 0.5, edge_step: float = 0.1) -> np.ndarray:
+    """A depth camera's errors on a rendered depth image: Gaussian noise of ``rms_at_1m * z^2``
+    m (a D435's stereo error: about 1.7 cm at 2 m), ``dropout`` of the pixels lost at random,
+    and ``edge_dropout`` of those beside a step of more than ``edge_step`` m (the holes stereo
+    leaves at object edges). Lost pixels read 0."""
+    d = np.asarray(depth, dtype=np.float64)
+    out = d + rng.normal(size=d.shape) * rms_at_1m * d**2
+    step = np.zeros(d.shape, dtype=bool)
+    step[:, 1:] |= np.abs(np.diff(d, axis=1)) > edge_step
+    step[:, :-1] |= np.abs(np.diff(d, axis=1)) > edge_step
+    step[1:] |= np.abs(np.diff(d, axis=0)) > edge_step
+    step[:-1] |= np.abs(np.diff(d, axis=0)) > edge_step
+    lost = (rng.random(d.shape) < dropout) | (step & (rng.random(d.shape) < edge_dropout))
+    out[lost] = 0.0
+    return out.astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------------
+# Posed bodies and a detector's errors, for measuring accuracy
+# --------------------------------------------------------------------------------------------
+
+UPPER_ARM, FOREARM = 0.28, 0.27  # m, as in BODY_LANDMARKS
+
+
+def _unit(v: npt.ArrayLike) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    return a / np.linalg.norm(a)
+
+
+def pose_arm(shape: npt.ArrayLike, side: str, upper: npt.ArrayLike, fore: npt.ArrayLike) -> np.ndarray:
+    """``shape`` ``(33, 3)`` (hip-relative, body axes of :data:`BODY_LANDMARKS`) with the
+    ``side`` (``"left"``/``"right"``) arm along the directions ``upper`` (shoulder to elbow) and
+    ``fore`` (elbow to wrist); the hand's landmarks follow the forearm."""
+    out = np.array(shape, dtype=float)
+    s = {"left": 0, "right": 1}[side]
+    sh = out[11 + s]
+    u, f = _unit(upper), _unit(fore)
+    el = sh + UPPER_ARM * u
+    wr = el + FOREARM * f
+    across = np.cross(f, (0.0, 0.0, 1.0))
+    across = _unit(across) if np.linalg.norm(across) > 1e-6 else _unit(np.cross(f, (1.0, 0.0, 0.0)))
+    palm = np.cross(f, across)
+    sign = 1.0 if s == 0 else -1.0  # the little finger on the outside
+    out[13 + s], out[15 + s] = el, wr
+    out[17 + s] = wr + 0.075 * f + sign * 0.012 * across  # pinky
+    out[19 + s] = wr + 0.08 * f - sign * 0.01 * across  # index
+    out[21 + s] = wr + 0.05 * f - sign * 0.025 * across + 0.02 * palm  # thumb
+    return out
+
+
+def seated(shape: npt.ArrayLike = BODY_LANDMARKS) -> np.ndarray:
+    """``shape`` sitting on a chair: thighs level and towards the camera, shanks down
+    (hip-relative coordinates: only the legs move; place the hips lower)."""
+    out = np.array(shape, dtype=float)
+    for s in (0, 1):
+        hip = out[23 + s]
+        knee = hip + np.array((0.0, 0.0, -0.45))
+        ankle = knee + np.array((0.0, 0.43, 0.0))
+        out[25 + s], out[27 + s] = knee, ankle
+        out[29 + s], out[31 + s] = ankle + np.array((0.0, 0.04, 0.05)), ankle + np.array((0.0, 0.05, -0.12))
+    return out
+
+
+#: The scene families of the accuracy table: name -> what the body does.
+SCENE_FAMILIES: dict[str, str] = {
+    "standing": "facing the camera, arms hanging",
+    "reaching": "one or both hands reaching 0.2-0.5 m towards the camera",
+    "hand_over_torso": "a forearm across the belly, the hand in front of the torso",
+    "side_view": "turned 55-80 degrees away from the camera, arms slightly forward",
+    "seated": "sitting, thighs towards the camera, forearms on the lap",
+}
+
+
+def scene_family(name: str, rng: np.random.Generator) -> np.ndarray:
+    """Random camera-frame landmarks ``(33, 3)`` of one :data:`SCENE_FAMILIES` scene (distance
+    1.2-3 m, up to 0.4 m aside, the hips 0.1-0.4 m below the camera)."""
+    if name not in SCENE_FAMILIES:
+        raise ValueError(f"unknown scene family {name!r}; one of {sorted(SCENE_FAMILIES)}")
+    shape = BODY_LANDMARKS
+    yaw = float(rng.uniform(-0.3, 0.3))
+    if name == "reaching":
+        for side in ("left", "right")[: int(rng.integers(1, 3))]:
+            up = (rng.uniform(-0.1, 0.3) * (1 if side == "left" else -1), rng.uniform(0.2, 0.9), -rng.uniform(0.3, 1.0))
+            fore = (rng.uniform(-0.2, 0.2), rng.uniform(-0.3, 0.3), -1.0)
+            shape = pose_arm(shape, side, up, fore)
+    elif name == "hand_over_torso":
+        side = ("left", "right")[int(rng.integers(0, 2))]
+        sign = 1.0 if side == "left" else -1.0
+        shape = pose_arm(shape, side, (0.15 * sign, 1.0, -rng.uniform(0.2, 0.5)), (-sign, rng.uniform(-0.3, 0.1), -0.25))
+    elif name == "side_view":
+        yaw = float(rng.choice((-1, 1)) * rng.uniform(0.95, 1.4))
+        for side in ("left", "right"):
+            shape = pose_arm(shape, side, (0.0, 1.0, -rng.uniform(0.0, 0.4)), (0.0, 1.0, -rng.uniform(0.2, 0.8)))
+    elif name == "seated":
+        shape = seated(shape)
+        for side in ("left", "right"):
+            shape = pose_arm(shape, side, (0.0, 1.0, -0.2), (0.0, 0.1, -1.0))
+    else:
+        for side in ("left", "right"):
+            sign = 1.0 if side == "left" else -1.0
+            shape = pose_arm(shape, side, (0.15 * sign, 1.0, rng.uniform(-0.2, 0.1)), (0.05 * sign, 1.0, rng.uniform(-0.3, 0.1)))
+    drop = 0.35 if name == "seated" else 0.0
+    hip_below = float(rng.uniform(0.1, 0.4)) + drop
+    return body_points(distance=float(rng.uniform(1.2, 3.0)), lateral=float(rng.uniform(-0.4, 0.4)),
+                       hip_below_camera=hip_below, yaw=yaw, shape=shape)
+
+
+#: Standard deviations (m) of the detector error model of :func:`detector_errors` for
+#: MediaPipe's metric world landmarks along the camera axis: shoulders and hips, face, elbows,
+#: wrists and fingers (the rest: the hips' value).
+WORLD_DEPTH_SD = {"trunk": 0.06, "face": 0.08, "elbow": 0.15, "hand": 0.25}
+
+
+def detector_errors(
+    landmarks: Landmarks,
+    rng: np.random.Generator,
+    pixel_sd: float = 2.0,
+    world_xy_sd: float = 0.02,
+    depth_sd: dict[str, float] | None = None,
+) -> Landmarks:
+    """``landmarks`` with a detector's errors: pixel noise (``pixel_sd`` px), and errors in the
+    metric world landmarks, small across the image (``world_xy_sd`` m) and large along the
+    optical axis (:data:`WORLD_DEPTH_SD`), one draw per body part so a hand's landmarks move
+    together. A model, set so the thesis's anchor method shows the errors reported on real
+    photographs (DESIGN.md, "Measured facts": 0.14-0.17 m mean, hands 0.2-0.47 m, mostly in
+    depth); not itself measured from MediaPipe."""
+    sd = {**WORLD_DEPTH_SD, **(depth_sd or {})}
+    part_of = np.full(N_LANDMARKS, "trunk", dtype=object)
+    part_of[:11] = "face"
+    part_of[[13, 14]] = "elbow"
+    part_of[15:23] = "hand"
+    groups = {"face": list(range(11)), "l_el": [13], "r_el": [14], "l_hand": [15, 17, 19, 21],
+              "r_hand": [16, 18, 20, 22]}
+    world = landmarks.world.copy()
+    for idx in groups.values():
+        part = part_of[idx[0]]
+        world[idx, 2] += rng.normal() * sd[part]
+        world[idx, :2] += rng.normal(size=2) * world_xy_sd
+    for i in (11, 12, 23, 24, *range(25, 33)):
+        world[i, 2] += rng.normal() * sd["trunk"]
+        world[i, :2] += rng.normal(size=2) * world_xy_sd
+    pixels = landmarks.pixels + rng.normal(size=landmarks.pixels.shape) * pixel_sd
+    return Landmarks(pixels, world, landmarks.visibility, landmarks.n_people)
