@@ -23,8 +23,11 @@ Here each observed joint gets its own depth:
    fell **off the body** (the wall behind an edge, a hand over the torso's pixel), and the
    joint keeps the anchored and scaled MediaPipe estimate (the thesis's).
 
+A joint the detector reports as probably hidden (low visibility) keeps the estimate too
+(:data:`HIDDEN`): its pixel sees whatever hides it.
+
 Each joint's source is reported: :data:`FROM_DEPTH`, or :data:`FROM_MODEL` with the reason
-(:data:`HOLE`, :data:`OFF_BODY`), or :data:`NOT_OBSERVED`.
+(:data:`HOLE`, :data:`OFF_BODY`, :data:`HIDDEN`), or :data:`NOT_OBSERVED`.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ __all__ = [
     "BONES",
     "FROM_DEPTH",
     "FROM_MODEL",
+    "HIDDEN",
     "HOLE",
     "MODEL_DEPTH_TOLERANCE",
     "NOT_OBSERVED",
@@ -89,6 +93,7 @@ FROM_DEPTH = "depth"
 FROM_MODEL = "model"
 NOT_OBSERVED = "none"
 HOLE = "hole"
+HIDDEN = "hidden"
 OFF_BODY = "off_body"
 
 _NEIGHBOURS: dict[int, list[int]] = {j: [] for j in range(N_JOINTS)}
@@ -155,8 +160,8 @@ class JointDepth:
     Attributes:
         positions: ``(9, 3)`` camera-frame joints (m): from depth where :attr:`sources` says
             :data:`FROM_DEPTH`, else the model estimate it was given.
-        sources: per joint, :data:`FROM_DEPTH`, ``"model:hole"``, ``"model:off_body"`` or
-            :data:`NOT_OBSERVED`.
+        sources: per joint, :data:`FROM_DEPTH`, ``"model:hole"``, ``"model:off_body"``,
+            ``"model:hidden"`` or :data:`NOT_OBSERVED`.
     """
 
     positions: np.ndarray
@@ -189,6 +194,7 @@ def place_joints(
     model_slack: float,
     radii: np.ndarray = BODY_RADII,
     model_tolerance: np.ndarray = MODEL_DEPTH_TOLERANCE,
+    hidden: np.ndarray | None = None,
 ) -> JointDepth:
     """Per-joint depth (module docstring) for one frame.
 
@@ -201,6 +207,8 @@ def place_joints(
             from the bone length by ``max(relative * length, absolute)`` m.
         model_slack: extra tolerance (m) when the parent itself is the model estimate.
         model_tolerance: ``(9,)`` how far (m) each joint's depth may lie from the model's.
+        hidden: ``(9,)`` joints the detector reports as probably hidden (kept from the model;
+            the anchor is used even so: the caller picks a visible one where it can).
     """
     out = model.astype(float, copy=True)
     sources = [NOT_OBSERVED] * N_JOINTS
@@ -228,6 +236,9 @@ def place_joints(
                     todo.append(k)
     for j, parent in order:
         if not observed[j]:
+            continue
+        if hidden is not None and hidden[j] and parent >= 0:
+            sources[j] = f"{FROM_MODEL}:{HIDDEN}"
             continue
         cands = candidates(j)
         if cands is None:

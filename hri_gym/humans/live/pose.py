@@ -233,7 +233,8 @@ class PoseConfig:
             :data:`~hri_gym.humans.live.depth.BODY_RADII`.
         hidden_visibility: in per-joint mode, a joint seen with less visibility than this is
             probably hidden behind another body part (MediaPipe gives visible joints about 0.99):
-            it is the anchor or gives the scale only when no unhidden joint can.
+            it keeps the model estimate, and is the anchor or gives the scale only when no
+            unhidden joint can.
         model_depth_tolerance: ``(9,)`` how far (m) a joint's measured depth may lie from the
             MediaPipe estimate's, see :data:`~hri_gym.humans.live.depth.MODEL_DEPTH_TOLERANCE`.
     """
@@ -317,8 +318,9 @@ class SkeletonFrame:
             when there was none to compare with).
         n_people: people the detector found.
         sources: per joint, where its position came from: ``"depth"`` (its own depth sample),
-            ``"model"`` (the anchored, scaled MediaPipe estimate; ``"model:hole"`` or
-            ``"model:off_body"`` say why per-joint depth was not used), or ``"none"``.
+            ``"model"`` (the anchored, scaled MediaPipe estimate; ``"model:hole"``,
+            ``"model:off_body"`` or ``"model:hidden"`` say why per-joint depth was not used), or
+            ``"none"``.
     """
 
     time: float
@@ -468,7 +470,7 @@ class SkeletonBuilder:
                 depth_cache[j] = p
             return depth_cache[j]
 
-        anchors, pairs = ANCHORS, SCALE_PAIRS
+        anchors, pairs, hidden = ANCHORS, SCALE_PAIRS, np.zeros(N_JOINTS, dtype=bool)
         if cfg.depth_mode == "per_joint":  # hidden joints last: their pixels see another body part
             vis = np.array([landmarks.visibility[_MEMBERS[j]].min() for j in range(N_JOINTS)])
             hidden = vis < cfg.hidden_visibility
@@ -516,6 +518,7 @@ class SkeletonBuilder:
                 depth_range=cfg.depth_range, min_fraction=cfg.min_depth_fraction, layer_gap=cfg.layer_gap,
                 bone_tolerance=cfg.bone_tolerance, model_slack=cfg.model_slack,
                 radii=np.asarray(cfg.body_radii), model_tolerance=np.asarray(cfg.model_depth_tolerance),
+                hidden=hidden,
             )
             cam, sources = placed.positions, placed.sources
         else:

@@ -412,10 +412,16 @@ def scene_family(name: str, rng: np.random.Generator) -> np.ndarray:
                        hip_below_camera=hip_below, yaw=yaw, shape=shape)
 
 
-#: Standard deviations (m) of the detector error model of :func:`detector_errors` for
-#: MediaPipe's metric world landmarks along the camera axis: shoulders and hips, face, elbows,
-#: wrists and fingers (the rest: the hips' value).
-WORLD_DEPTH_SD = {"trunk": 0.06, "face": 0.08, "elbow": 0.15, "hand": 0.25}
+#: Standard deviations (m) of the detector error model of :func:`detector_errors` along the
+#: camera axis: of each shoulder, hip and leg landmark, of the face (one draw), and of the
+#: elbow's and the wrist's depth relative to the joint before (the limb turns, its length kept).
+WORLD_DEPTH_SD = {"trunk": 0.06, "face": 0.08, "upper_arm": 0.15, "forearm": 0.2}
+
+
+def _turn_in_depth(start: np.ndarray, vector: np.ndarray, dz: float) -> np.ndarray:
+    """``vector`` tilted by ``dz`` m along the camera axis, its length kept."""
+    moved = vector + np.array((0.0, 0.0, dz))
+    return start + moved * (np.linalg.norm(vector) / max(float(np.linalg.norm(moved)), 1e-9))
 
 
 def detector_errors(
@@ -427,24 +433,24 @@ def detector_errors(
 ) -> Landmarks:
     """``landmarks`` with a detector's errors: pixel noise (``pixel_sd`` px), and errors in the
     metric world landmarks, small across the image (``world_xy_sd`` m) and large along the
-    optical axis (:data:`WORLD_DEPTH_SD`), one draw per body part so a hand's landmarks move
-    together. A model, set so the thesis's anchor method shows the errors reported on real
-    photographs (DESIGN.md, "Measured facts": 0.14-0.17 m mean, hands 0.2-0.47 m, mostly in
-    depth); not itself measured from MediaPipe."""
+    optical axis (:data:`WORLD_DEPTH_SD`). The arms' errors turn each limb in depth and keep
+    its length, as a detector that regresses a body model does; a hand's landmarks move with
+    its wrist. A model, set so the thesis's anchor method shows errors of the size reported on
+    real photographs (DESIGN.md, "Measured facts": 0.14-0.17 m mean, hands 0.2-0.47 m, mostly
+    in depth); not itself measured from MediaPipe."""
     sd = {**WORLD_DEPTH_SD, **(depth_sd or {})}
-    part_of = np.full(N_LANDMARKS, "trunk", dtype=object)
-    part_of[:11] = "face"
-    part_of[[13, 14]] = "elbow"
-    part_of[15:23] = "hand"
-    groups = {"face": list(range(11)), "l_el": [13], "r_el": [14], "l_hand": [15, 17, 19, 21],
-              "r_hand": [16, 18, 20, 22]}
-    world = landmarks.world.copy()
-    for idx in groups.values():
-        part = part_of[idx[0]]
-        world[idx, 2] += rng.normal() * sd[part]
-        world[idx, :2] += rng.normal(size=2) * world_xy_sd
+    src = landmarks.world
+    world = src.copy()
+    world[:11, 2] += rng.normal() * sd["face"]
+    world[:11, :2] += rng.normal(size=2) * world_xy_sd
     for i in (11, 12, 23, 24, *range(25, 33)):
         world[i, 2] += rng.normal() * sd["trunk"]
         world[i, :2] += rng.normal(size=2) * world_xy_sd
+    for s in (0, 1):  # shoulder 11+s, elbow 13+s, wrist 15+s, hand 17+s, 19+s, 21+s
+        sh, el, wr = 11 + s, 13 + s, 15 + s
+        world[el] = _turn_in_depth(world[sh], src[el] - src[sh], rng.normal() * sd["upper_arm"])
+        world[wr] = _turn_in_depth(world[el], src[wr] - src[el], rng.normal() * sd["forearm"])
+        for k in (17 + s, 19 + s, 21 + s):
+            world[k] = world[wr] + (src[k] - src[wr])
     pixels = landmarks.pixels + rng.normal(size=landmarks.pixels.shape) * pixel_sd
     return Landmarks(pixels, world, landmarks.visibility, landmarks.n_people)
