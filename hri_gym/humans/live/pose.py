@@ -472,7 +472,7 @@ class SkeletonBuilder:
 
         anchors, pairs, hidden = ANCHORS, SCALE_PAIRS, np.zeros(N_JOINTS, dtype=bool)
         if cfg.depth_mode == "per_joint":  # hidden joints last: their pixels see another body part
-            vis = np.array([landmarks.visibility[_MEMBERS[j]].min() for j in range(N_JOINTS)])
+            vis = np.array([landmarks.visibility[_MEMBERS[j]].mean() for j in range(N_JOINTS)])
             hidden = vis < cfg.hidden_visibility
             anchors = tuple(sorted(ANCHORS, key=lambda j: bool(hidden[j])))
             pairs = tuple(sorted(SCALE_PAIRS, key=lambda ab: bool(hidden[ab[0]] or hidden[ab[1]])))
