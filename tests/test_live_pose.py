@@ -367,3 +367,27 @@ def test_detector_specs(tmp_path):
         lp.make_detector(f"tasks:{tmp_path / 'missing.task'}")
     with pytest.raises(ValueError, match="unknown detector"):
         lp.make_detector("openpose")
+
+
+def test_a_left_right_swap_by_the_detector_is_relabelled_to_the_track():
+    """The detector exchanges left and right between two frames (as MediaPipe does on a blurred
+    face): the frame matches the previous pose only with them exchanged, so it keeps the
+    track's labels instead of being rejected as a jump."""
+    _, lms, depth = scene()
+    b = builder()
+    first = b.build(lms, depth, 0.0)
+    assert first.accepted
+    swap = [0, 2, 1, 3, 5, 4, 6, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15, 18, 17, 20, 19, 22, 21, 24, 23,
+            26, 25, 28, 27, 30, 29, 32, 31]
+    swapped = Landmarks(lms.pixels[swap], lms.world[swap], lms.visibility[swap])
+    f = b.build(swapped, depth, 1 / 30)
+    assert f.accepted and f.relabelled
+    assert f.jump_mse < 1e-4
+    np.testing.assert_allclose(f.positions, first.positions, atol=1e-6)
+    # an ordinary next frame is not relabelled
+    assert not b.build(lms, depth, 2 / 30).relabelled
+    # with the thesis's anchor mode too
+    b = builder(depth_mode="anchor")
+    assert b.build(lms, depth, 0.0).accepted
+    g = b.build(swapped, depth, 1 / 30)
+    assert g.accepted and g.relabelled

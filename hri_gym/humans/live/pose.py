@@ -66,6 +66,7 @@ from hri_gym.humans.skeleton import (
     L_HAND,
     L_SHOULDER,
     N_JOINTS,
+    NECK,
     R_ELBOW,
     R_HAND,
     R_SHOULDER,
@@ -133,6 +134,9 @@ SCALE_PAIRS: tuple[tuple[int, int], ...] = (
     (L_ELBOW, L_HAND),
     (R_ELBOW, R_HAND),
 )
+
+#: Joint order with left and right exchanged.
+_MIRROR = np.array([TORSO, NECK, HEAD, R_SHOULDER, L_SHOULDER, R_ELBOW, L_ELBOW, R_HAND, L_HAND])
 
 _ANCHOR_TEXT = {L_SHOULDER: "left shoulder", R_SHOULDER: "right shoulder", HEAD: "nose"}
 _PAIR_TEXT = dict(zip(SCALE_PAIRS, ("shoulders", "left upper arm", "right upper arm", "left forearm",
@@ -321,6 +325,8 @@ class SkeletonFrame:
             ``"model"`` (the anchored, scaled MediaPipe estimate; ``"model:hole"``,
             ``"model:off_body"`` or ``"model:hidden"`` say why per-joint depth was not used), or
             ``"none"``.
+        relabelled: the detector had swapped left and right (the frame matched the previous
+            pose only with them exchanged); the joints carry the track's labels.
     """
 
     time: float
@@ -337,6 +343,7 @@ class SkeletonFrame:
     jump_mse: float = math.nan
     n_people: int = 0
     sources: tuple[str, ...] = (NOT_OBSERVED,) * N_JOINTS
+    relabelled: bool = False
 
     @property
     def accepted(self) -> bool:
@@ -439,6 +446,31 @@ class SkeletonBuilder:
             close &= depth > 0
         return bool(close.mean() >= cfg.covered_fraction)
 
+    def _jump(self, world: np.ndarray, observed: np.ndarray, sources: tuple[str, ...]) -> tuple[float | None, bool]:
+        """Mean square displacement (m^2) from the last accepted pose, and whether left and
+        right must be exchanged: a frame too far from it that is within the jump limit with
+        them exchanged (the value is then the exchanged one)."""
+        assert self._last_positions is not None and self._last_valid is not None
+        from_depth = np.array([s == "depth" for s in sources])
+
+        def mse(w: np.ndarray, obs: np.ndarray, depth: np.ndarray) -> float | None:
+            both = obs & self._last_valid
+            # A joint whose source changed (depth <-> model) moves by the two estimates'
+            # difference, not by the person's motion: compared only when no joint kept its source.
+            same = both & (depth == self._last_from_depth)
+            both = same if same.any() else both
+            if not both.any():
+                return None
+            return float(np.mean(np.sum((w[both] - self._last_positions[both]) ** 2, axis=1)))
+
+        straight = mse(world, observed, from_depth)
+        if straight is None or straight <= self.config.max_jump_mse:
+            return straight, False  # labels are exchanged only to save a frame from the jump check
+        crossed = mse(world[_MIRROR], observed[_MIRROR], from_depth[_MIRROR])
+        if crossed is not None and crossed <= self.config.max_jump_mse:
+            return crossed, True
+        return straight, False
+
     # -- the whole frame ----------------------------------------------------------------------
 
     def build(self, landmarks: Landmarks | None, depth: np.ndarray, t: float) -> SkeletonFrame:
@@ -527,14 +559,14 @@ class SkeletonBuilder:
         world = self.camera_pose.to_world(cam)
 
         if self._last_positions is not None and t - self._last_time <= cfg.jump_reset_s:
-            from_depth = np.array([s == "depth" for s in sources])
-            both = observed & self._last_valid
-            # A joint whose source changed (depth <-> model) moves by the two estimates'
-            # difference, not by the person's motion: compared only when no joint kept its source.
-            same = both & (from_depth == self._last_from_depth)
-            both = same if same.any() else both
-            if both.any():
-                mse = float(np.mean(np.sum((world[both] - self._last_positions[both]) ** 2, axis=1)))
+            mse, swap = self._jump(world, observed, sources)
+            if swap:  # the detector swapped left and right: the track's labels are kept
+                world, cam, pixels9, observed = (a[_MIRROR] for a in (world, cam, pixels9, observed))
+                sources = tuple(sources[j] for j in _MIRROR)
+                a, b = extra["scale_pair"]
+                extra.update(sources=sources, relabelled=True, anchor=int(_MIRROR[extra["anchor"]]),
+                             scale_pair=(int(_MIRROR[a]), int(_MIRROR[b])))
+            if mse is not None:
                 extra["jump_mse"] = mse
                 if mse > cfg.max_jump_mse:
                     return _empty_frame(t, JUMP, pixels9, **extra)
