@@ -6,8 +6,9 @@ canvas, moving a few pixels per frame so MediaPipe tracks (its video mode), with
 depth image (the person at 1.6 m before a wall at 3 m). Rows:
 
 * ``detect``: MediaPipe's pose landmarks alone (tracking);
-* ``depth + checks``: the skeleton builder alone (Table 3.1 mapping, depth anchor, scale,
-  checks of thesis 3.5, world transform);
+* ``depth + checks``: the skeleton builder alone (Table 3.1 mapping, per-joint depth, scale,
+  checks of thesis 3.5, world transform), and ``(anchor)``: the same with the thesis's
+  ``depth_mode="anchor"``;
 * ``pipeline (memory)``: frames from memory through detector and builder;
 * ``pipeline (session file)``: the same frames recorded to a RealSense ``.db3`` session and
   played back through pyrealsense2 (decoding included);
@@ -15,6 +16,14 @@ depth image (the person at 1.6 m before a wall at 3 m). Rows:
   and the covered-camera check looks at the depth image.
 
 The target is 15 Hz (the thesis ran 30 Hz on an 8-thread i7).
+
+Two measurements besides the speed:
+
+* ``--accuracy N``: the per-joint 3D accuracy table of both depth modes on N rendered scenes per
+  family (:mod:`hri_gym.humans.live.accuracy`; numpy only, no MediaPipe);
+* ``--pose2sim WHEEL``: frame outcomes (accepted, or the rejection reason) of both depth modes
+  on the four real demo videos in the pose2sim wheel (``pip download --no-deps pose2sim -d
+  /tmp/pose2sim``; read from the wheel, never copied into the project).
 """
 
 from __future__ import annotations
@@ -134,9 +143,25 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=150, help="frames per row (after 10 warm-up frames)")
     parser.add_argument("--no-session", action="store_true", help="skip the RealSense session row")
+    parser.add_argument("--accuracy", type=int, metavar="N", help="print the accuracy table (N scenes per family)")
+    parser.add_argument("--pose2sim", metavar="WHEEL", help="print frame outcomes on the pose2sim wheel's videos")
     args = parser.parse_args(argv)
+    if args.accuracy or args.pose2sim:
+        if args.accuracy:
+            from hri_gym.humans.live.accuracy import format_table, measure_accuracy
+
+            print(f"rendered scenes, {args.accuracy} per family, detector error model and depth noise:")
+            print(format_table(measure_accuracy(args.accuracy)))
+            print("\nthe same scenes, perfect detector and noise-free depth:")
+            print(format_table(measure_accuracy(args.accuracy, noise=False)))
+        if args.pose2sim:
+            print("camera | mode | frame outcomes (pose2sim demo, depth: a plane at the camera's distance)")
+            for cam, modes in pose2sim_rejections(args.pose2sim).items():
+                for mode, counts in modes.items():
+                    print(f"{cam} | {mode} | {dict(sorted(counts.items()))}")
+        return
     from hri_gym.humans.live.camera import ArrayCamera, Intrinsics
-    from hri_gym.humans.live.pose import LivePipeline, MediaPipePose, SkeletonBuilder
+    from hri_gym.humans.live.pose import LivePipeline, MediaPipePose, PoseConfig, SkeletonBuilder
 
     n, warm = args.frames, 10
     colors, depth = _frames(n + warm)
@@ -154,14 +179,16 @@ def main(argv: list[str] | None = None) -> None:
     found = sum(lm is not None for lm in landmarks)
     rows.append(_row("detect (MediaPipe)", detect_s))
 
-    builder = SkeletonBuilder(intr)
-    build_s, accepted = [], 0
-    for k, lm in enumerate(landmarks):
-        t0 = time.perf_counter()
-        f = builder.build(lm, depth, k / 30)
-        build_s.append(time.perf_counter() - t0)
-        accepted += f.accepted
-    rows.append(_row("depth + checks", build_s))
+    accepted = 0
+    for mode, label in (("per_joint", "depth + checks"), ("anchor", "depth + checks (anchor)")):
+        builder = SkeletonBuilder(intr, config=PoseConfig(depth_mode=mode))
+        build_s = []
+        for k, lm in enumerate(landmarks):
+            t0 = time.perf_counter()
+            f = builder.build(lm, depth, k / 30)
+            build_s.append(time.perf_counter() - t0)
+            accepted += f.accepted if mode == "per_joint" else 0
+        rows.append(_row(label, build_s))
 
     det.reset()
     pipe = LivePipeline(ArrayCamera(colors, depth, intr), det)
