@@ -5,9 +5,14 @@ The flow, one module per stage:
 * :mod:`~hri_gym.humans.live.camera`: colour + aligned depth frames from a RealSense camera, a
   recorded RealSense session file, a folder of images with depth arrays, or arrays in memory;
   the camera intrinsics and the camera's pose in the robot's world frame (calibration file).
+* :mod:`~hri_gym.humans.live.realsense`: RealSense cameras and session files (``.bag``,
+  ``.db3``) through pyrealsense2's pipeline, deterministic frame-by-frame playback.
 * :mod:`~hri_gym.humans.live.pose`: MediaPipe's 33 landmarks -> the 9-point skeleton (thesis
-  Table 3.1), anchored in 3D by the depth image (3.4), scaled by eq. 3.1, checked (3.5) and
-  moved to the world frame.
+  Table 3.1), anchored in 3D by the depth image (3.4), scaled by eq. 3.1, each joint placed by
+  its own depth sample where it is consistent (:mod:`~hri_gym.humans.live.depth`, beyond the
+  thesis), checked (3.5) and moved to the world frame.
+* :mod:`~hri_gym.humans.live.synthetic` and :mod:`~hri_gym.humans.live.accuracy`: rendered
+  bodies with known answers, and the per-joint accuracy table of both depth modes.
 * :mod:`~hri_gym.humans.live.stream`: the ``human_pose`` / ``predicted_poses`` /
   ``camera_covered`` topics over ZeroMQ, with a timeout that counts as a covered camera.
 * :mod:`~hri_gym.humans.live.source`: :class:`LiveHuman`, the :class:`HumanSource` the

@@ -450,18 +450,19 @@ class SkeletonBuilder:
         """Mean square displacement (m^2) from the last accepted pose, and whether left and
         right must be exchanged: a frame too far from it that is within the jump limit with
         them exchanged (the value is then the exchanged one)."""
-        assert self._last_positions is not None and self._last_valid is not None
+        last, last_valid = self._last_positions, self._last_valid
+        assert last is not None and last_valid is not None
         from_depth = np.array([s == "depth" for s in sources])
 
         def mse(w: np.ndarray, obs: np.ndarray, depth: np.ndarray) -> float | None:
-            both = obs & self._last_valid
+            both = obs & last_valid
             # A joint whose source changed (depth <-> model) moves by the two estimates'
             # difference, not by the person's motion: compared only when no joint kept its source.
             same = both & (depth == self._last_from_depth)
             both = same if same.any() else both
             if not both.any():
                 return None
-            return float(np.mean(np.sum((w[both] - self._last_positions[both]) ** 2, axis=1)))
+            return float(np.mean(np.sum((w[both] - last[both]) ** 2, axis=1)))
 
         straight = mse(world, observed, from_depth)
         if straight is None or straight <= self.config.max_jump_mse:
