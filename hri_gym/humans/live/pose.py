@@ -363,8 +363,10 @@ class SkeletonFrame:
             return "nobody detected"
         if not self.accepted:
             return f"rejected: {self.reason}"
-        return (f"ok {int(self.valid.sum())}/9 joints, anchor {_ANCHOR_TEXT[self.anchor]}, "
-                f"scale {self.scale:.2f} ({_PAIR_TEXT[self.scale_pair]})")
+        pair = self.scale_pair if self.scale_pair in _PAIR_TEXT else self.scale_pair[::-1]
+        depth = sum(s == "depth" for s in self.sources)
+        return (f"ok {int(self.valid.sum())}/9 joints ({depth} from depth), anchor {_ANCHOR_TEXT[self.anchor]}, "
+                f"scale {self.scale:.2f} ({_PAIR_TEXT.get(pair, 'mirrored')})")
 
 
 def _empty_frame(t: float, reason: str, pixels: np.ndarray | None = None, covered: bool = False,
