@@ -159,9 +159,14 @@ class RealSenseCamera(FrameSource):
                 # Resolving first opens the playback device the pipeline will use, so real time
                 # is off before the first frame is read; switched off after start(), the first
                 # frames are sometimes skipped (measured: 2 of 25 in one run of three).
-                device = cfg.resolve(rs.pipeline_wrapper(pipe)).get_device()
-                device.as_playback().set_real_time(self.real_time)
+                playback = cfg.resolve(rs.pipeline_wrapper(pipe)).get_device().as_playback()
+                playback.set_real_time(self.real_time)
+                # Paused until the pipeline listens: started playing, the first frame is now and
+                # then lost (measured: 2 of 60 runs of a 25-frame file; 0 of 60 paused).
+                playback.pause()
             profile = pipe.start(cfg)
+            if self.session_file is not None:
+                playback.resume()
         except RuntimeError as err:
             self.close()
             if isinstance(err, CameraError):
@@ -203,6 +208,7 @@ class RealSenseCamera(FrameSource):
         self._align = None if self.aligned else rs.align(rs.stream.color)
         self._ended = False
         self._count = 0
+        self._last_color: tuple[int, float] | None = None
         # The first frame proves the stream works (a file that lost its frames fails here).
         first = self._read(self.timeout_s)
         if first is None:
@@ -257,13 +263,19 @@ class RealSenseCamera(FrameSource):
         if self._pipe is None or self._ended:
             return None
         try:
-            # A frameset with one stream only (a depth frame the colour stream has no partner
-            # for, as in real recordings where depth runs faster) is skipped.
+            # One frame per colour frame: a frameset with one stream only, or with a colour frame
+            # already delivered (paired again with the next depth frame, as in real recordings
+            # whose depth runs faster than colour), is skipped.
             while True:
                 frames = self._wait(timeout_s)
                 if frames is None:
                     return None
-                if frames.get_color_frame() and frames.get_depth_frame():
+                color_frame = frames.get_color_frame()
+                if not (color_frame and frames.get_depth_frame()):
+                    continue
+                key = (color_frame.get_frame_number(), color_frame.get_timestamp())
+                if key != self._last_color:
+                    self._last_color = key
                     break
             if self._align is not None:
                 frames = self._align.process(frames)
