@@ -266,6 +266,22 @@ def test_session_file_plays_back_colour_depth_intrinsics(session):
         np.testing.assert_allclose(g.depth[inner], f[1][inner], atol=6e-4)
 
 
+def test_session_file_replays_every_frame_on_every_run(session):
+    """Deterministic playback: all frames, in order, identical, on each of several runs (the
+    first frame used to be lost now and then when the playback started before the pipeline
+    listened)."""
+    path, frames = session
+    first = None
+    for _ in range(6):
+        _, got = _play(path)
+        assert [int(g.color[0, 0, 0]) // 10 for g in got] == list(range(N))
+        if first is None:
+            first = got
+        for a, b in zip(got, first, strict=True):
+            np.testing.assert_array_equal(a.depth, b.depth)
+            assert a.time == b.time and a.index == b.index
+
+
 def test_session_file_through_the_pipeline_within_1cm(session):
     from hri_gym.humans.live.camera import RealSenseCamera
 
