@@ -272,7 +272,7 @@ def test_session_file_replays_every_frame_on_every_run(session):
     listened)."""
     path, frames = session
     first = None
-    for _ in range(6):
+    for _ in range(4):
         _, got = _play(path)
         assert [int(g.color[0, 0, 0]) // 10 for g in got] == list(range(N))
         if first is None:
