@@ -270,7 +270,7 @@ def test_session_file_replays_every_frame_on_every_run(session):
     """Deterministic playback: all frames, in order, identical, on each of several runs (the
     first frame used to be lost now and then when the playback started before the pipeline
     listened)."""
-    path, frames = session
+    path, _ = session
     first = None
     for _ in range(4):
         _, got = _play(path)

@@ -178,7 +178,8 @@ def test_config_checks_the_new_settings():
     for kwargs, field in [({"depth_mode": "both"}, "depth_mode"), ({"joint_window": 4}, "joint_window"),
                           ({"body_radii": (0.1,) * 8}, "body_radii"), ({"layer_gap": 0.0}, "layer_gap"),
                           ({"model_depth_tolerance": (0.0,) * 9}, "model_depth_tolerance"),
-                          ({"bone_tolerance": (-0.1, 0.04)}, "bone_tolerance")]:
+                          ({"bone_tolerance": (-0.1, 0.5, 0.04)}, "bone_tolerance"),
+                          ({"bone_tolerance": (0.2, 0.04)}, "bone_tolerance")]:
         with pytest.raises(ValueError, match=field):
             PoseConfig(**kwargs)
 

@@ -19,7 +19,8 @@ Here each observed joint gets its own depth:
    the MediaPipe estimate's (a loose prior, :data:`MODEL_DEPTH_TOLERANCE`: it catches a far
    shoulder whose pixel sees the near one, a torso pixel covered by an arm) and its distance
    to the joint's already placed parent matches the bone's length in the scaled MediaPipe
-   skeleton (within ``bone_tolerance``); of several, the best match. None matches: the sample
+   skeleton (within ``bone_tolerance``, looser on the long side: MediaPipe's metric bones that
+   point along the optical axis come out too short); of several, the best match. None matches: the sample
    fell **off the body** (the wall behind an edge, a hand over the torso's pixel), and the
    joint keeps the anchored and scaled MediaPipe estimate (the thesis's).
 
@@ -211,7 +212,7 @@ def place_joints(
     depth_range: tuple[float, float],
     min_fraction: float,
     layer_gap: float,
-    bone_tolerance: tuple[float, float],
+    bone_tolerance: tuple[float, float, float],
     model_slack: float,
     radii: np.ndarray = BODY_RADII,
     model_tolerance: np.ndarray = MODEL_DEPTH_TOLERANCE,
@@ -224,8 +225,10 @@ def place_joints(
             lengths are the expected ones, and it is the fallback.
         pixels: ``(9, 2)`` the joints' pixels; observed: ``(9,)`` which joints are seen.
         anchor: the joint placed first (its dominant depth layer); -1: none (all from model).
-        bone_tolerance: ``(relative, absolute)``: a candidate's distance to its parent may differ
-            from the bone length by ``max(relative * length, absolute)`` m.
+        bone_tolerance: ``(shorter, longer, absolute)``: a candidate's distance to its parent may
+            be shorter than the bone length by ``max(shorter * length, absolute)`` m, longer by
+            ``max(longer * length, absolute)`` m (MediaPipe's bones that point along the optical
+            axis come out short: its weak axis).
         model_slack: extra tolerance (m) when the parent itself is the model estimate.
         model_tolerance: ``(9,)`` how far (m) each joint's depth may lie from the model's.
         hidden: ``(9,)`` joints the detector reports as probably hidden (kept from the model;
@@ -274,11 +277,17 @@ def place_joints(
             best = max(cands, key=lambda c: c[1])[0]
         else:
             length = float(np.linalg.norm(model[j] - model[parent]))
-            rel, absolute = bone_tolerance
-            tol = max(rel * length, absolute) + (0.0 if placed_by_depth[parent] else model_slack)
-            errors = [abs(float(np.linalg.norm(c - out[parent])) - length) for c, _ in cands]
-            k = int(np.argmin(errors))
-            if errors[k] > tol:
+            short, long, absolute = bone_tolerance
+            slack = 0.0 if placed_by_depth[parent] else model_slack
+            tol_short = max(short * length, absolute) + slack
+            tol_long = max(long * length, absolute) + slack
+            # Each candidate's bone-length error as a fraction of what is allowed on its side.
+            misfit = []
+            for c, _ in cands:
+                d = float(np.linalg.norm(c - out[parent])) - length
+                misfit.append(d / tol_long if d >= 0 else -d / tol_short)
+            k = int(np.argmin(misfit))
+            if misfit[k] > 1.0:
                 sources[j] = f"{FROM_MODEL}:{OFF_BODY}"
                 continue
             best = cands[k][0]

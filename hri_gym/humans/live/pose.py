@@ -230,8 +230,11 @@ class PoseConfig:
         joint_window: side (pixels, odd) of each joint's depth patch in per-joint mode.
         layer_gap: a jump (m) between sorted depth samples that separates two surfaces (the
             body and the wall behind, a hand and the torso behind it).
-        bone_tolerance: ``(relative, absolute m)``: how far a joint's distance from its parent
-            may differ from the scaled bone length before its depth is taken as off the body.
+        bone_tolerance: ``(shorter, longer, absolute m)``: how far a joint's distance from its
+            parent may fall short of, or exceed, the scaled bone length (fractions of it, at
+            least ``absolute``) before its depth is taken as off the body. Longer is looser:
+            on the pose2sim footage the true forearm was 1.06-1.22 times MediaPipe's scaled one
+            (median; 90th percentile 1.47-1.64), its bones along the optical axis being short.
         model_slack: extra tolerance (m) when the parent joint is itself the model estimate.
         body_radii: ``(9,)`` skin-to-joint distances (m), see
             :data:`~hri_gym.humans.live.depth.BODY_RADII`.
@@ -259,7 +262,7 @@ class PoseConfig:
     depth_mode: str = "per_joint"
     joint_window: int = 7
     layer_gap: float = 0.05
-    bone_tolerance: tuple[float, float] = (0.2, 0.04)
+    bone_tolerance: tuple[float, float, float] = (0.2, 0.5, 0.04)
     model_slack: float = 0.15
     body_radii: tuple[float, ...] = tuple(float(r) for r in BODY_RADII)
     model_depth_tolerance: tuple[float, ...] = tuple(float(r) for r in MODEL_DEPTH_TOLERANCE)
@@ -290,9 +293,8 @@ class PoseConfig:
         check("joint_window", isinstance(self.joint_window, int) and self.joint_window >= 1
               and self.joint_window % 2 == 1, "an odd number of pixels >= 1")
         check("layer_gap", fin(self.layer_gap) and self.layer_gap > 0, "> 0 m")
-        rel, absolute = self.bone_tolerance
-        check("bone_tolerance", fin(rel) and fin(absolute) and rel >= 0 and absolute >= 0,
-              "(relative >= 0, absolute >= 0 m)")
+        check("bone_tolerance", len(self.bone_tolerance) == 3
+              and all(fin(x) and x >= 0 for x in self.bone_tolerance), "(shorter >= 0, longer >= 0, absolute >= 0 m)")
         check("model_slack", fin(self.model_slack) and self.model_slack >= 0, ">= 0 m")
         radii = np.asarray(self.body_radii, dtype=float)
         check("body_radii", radii.shape == (N_JOINTS,) and bool(np.isfinite(radii).all())
