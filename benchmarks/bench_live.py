@@ -21,21 +21,19 @@ Two measurements besides the speed:
 
 * ``--accuracy N``: the per-joint 3D accuracy table of both depth modes on N rendered scenes per
   family (:mod:`hri_gym.humans.live.accuracy`; numpy only, no MediaPipe);
-* ``--pose2sim WHEEL``: frame outcomes (accepted, or the rejection reason) of both depth modes
-  on the four real demo videos in the pose2sim wheel (``pip download --no-deps pose2sim -d
-  /tmp/pose2sim``; read from the wheel, never copied into the project).
+* ``--pose2sim WHEEL``: both depth modes on the four real, calibrated demo videos in the
+  pose2sim wheel (``pip download --no-deps pose2sim -d /tmp/pose2sim``; read from the wheel,
+  never copied into the project): frame outcomes, and accuracy against a multi-view reference
+  (:mod:`benchmarks.live_pose2sim` says how, and what that reference is not).
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import os
 import sys
 import tempfile
 import time
-import zipfile
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -74,71 +72,6 @@ def _timed_pipeline(pipe, n: int) -> list[float]:
     return out
 
 
-# -- rejection reasons on real footage: the pose2sim wheel's demo videos ---------------------------
-
-POSE2SIM_CAMERAS = ("cam01", "cam02", "cam03", "cam04")
-_DEMO = "Pose2Sim/Demo_SinglePerson"
-
-
-def _pose2sim_cameras(wheel: zipfile.ZipFile) -> dict[str, tuple[object, float]]:
-    """Per camera: its intrinsics and the distance (m) from it to the calibration's origin, where
-    the person walks (Qualisys calibration: focal length and centre in 1/64 px, position in mm)."""
-    import xml.etree.ElementTree as ET
-
-    from hri_gym.humans.live.camera import Intrinsics
-
-    root = ET.fromstring(wheel.read(f"{_DEMO}/calibration/Calib.qca.txt"))
-    out = {}
-    for cam in root.iter("camera"):
-        t, i = cam.find("transform"), cam.find("intrinsic")
-        fov = cam.find("fov_video")
-        assert t is not None and i is not None and fov is not None
-        width, height = int(fov.get("right", 0)) + 1, int(fov.get("bottom", 0)) + 1
-        intr = Intrinsics(width, height, float(i.get("focalLengthU", 0)) / 64, float(i.get("focalLengthV", 0)) / 64,
-                          float(i.get("centerPointU", 0)) / 64, float(i.get("centerPointV", 0)) / 64)
-        distance = float(np.linalg.norm([float(t.get(k, 0)) for k in ("x", "y", "z")])) / 1000
-        out[str(cam.get("serial"))] = (intr, distance)
-    return out
-
-
-def pose2sim_rejections(wheel_path: str, step: int = 1) -> dict[str, dict[str, Counter[str]]]:
-    """MediaPipe on the 4 demo videos of the pose2sim wheel (read from the wheel, a temporary
-    copy per video), every ``step``-th frame, through the skeleton builder in both depth modes.
-    The videos have no depth: each frame's depth is a plane at the camera's distance to the
-    calibration's origin, so the checks see the real 2D poses (side views, foreshortened limbs)
-    at about the right scale. Returns {camera: {mode: Counter of frame outcomes}}."""
-    import imageio.v3 as iio
-
-    from hri_gym.humans.live.camera import CameraPose, Intrinsics
-    from hri_gym.humans.live.pose import DEPTH_MODES, MediaPipePose, PoseConfig, SkeletonBuilder
-
-    identity = CameraPose(np.eye(3), np.zeros(3))
-    out: dict[str, dict[str, Counter[str]]] = {}
-    with zipfile.ZipFile(wheel_path) as wheel:
-        cams = _pose2sim_cameras(wheel)
-        for name in POSE2SIM_CAMERAS:
-            intr, distance = cams[name]
-            det = MediaPipePose()
-            first = iio.imread(io.BytesIO(wheel.read(f"{_DEMO}/videos/{name}.mp4")), index=0, extension=".mp4")
-            # two of the videos are 8 px narrower than the calibration's sensor: same centre
-            intr = Intrinsics(first.shape[1], first.shape[0], intr.fx, intr.fy, intr.cx, intr.cy)
-            builders = {m: SkeletonBuilder(intr, identity, PoseConfig(depth_mode=m)) for m in DEPTH_MODES}
-            with tempfile.NamedTemporaryFile(suffix=".mp4") as tmp:
-                tmp.write(wheel.read(f"{_DEMO}/videos/{name}.mp4"))
-                tmp.flush()
-                for k, frame in enumerate(iio.imiter(tmp.name)):
-                    if k % step:
-                        continue
-                    rgb = np.ascontiguousarray(frame[:, :, :3])
-                    lms = det.detect(rgb, k / 60)
-                    plane = np.full(rgb.shape[:2], distance, dtype=np.float32)
-                    for b in builders.values():
-                        b.build(lms, plane, k / 60)
-            det.close()
-            out[name] = {m: Counter(b.counts) for m, b in builders.items()}
-    return out
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=150, help="frames per row (after 10 warm-up frames)")
@@ -155,10 +88,9 @@ def main(argv: list[str] | None = None) -> None:
             print("\nthe same scenes, perfect detector and noise-free depth:")
             print(format_table(measure_accuracy(args.accuracy, noise=False)))
         if args.pose2sim:
-            print("camera | mode | frame outcomes (pose2sim demo, depth: a plane at the camera's distance)")
-            for cam, modes in pose2sim_rejections(args.pose2sim).items():
-                for mode, counts in modes.items():
-                    print(f"{cam} | {mode} | {dict(sorted(counts.items()))}")
+            from benchmarks.live_pose2sim import report
+
+            print(report(args.pose2sim))
         return
     from hri_gym.humans.live.camera import ArrayCamera, Intrinsics
     from hri_gym.humans.live.pose import LivePipeline, MediaPipePose, PoseConfig, SkeletonBuilder

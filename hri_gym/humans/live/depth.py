@@ -30,26 +30,27 @@ A joint the detector reports as probably hidden (low visibility) keeps the estim
 Each joint's source is reported: :data:`FROM_DEPTH`, or :data:`FROM_MODEL` with the reason
 (:data:`HOLE`, :data:`OFF_BODY`, :data:`HIDDEN`), or :data:`NOT_OBSERVED`.
 
-Measured accuracy (:mod:`~hri_gym.humans.live.accuracy`, ``python -m benchmarks.bench_live
---accuracy 30``, 2026-12-17): mean 3D error per joint in cm over 150 rendered scenes with a true
-body surface (standing, reaching, a hand over the torso, side view, seated; 1.2-3 m), D435-like
-depth noise and a detector error model weak along the optical axis. Simulated body and
-detector: the radii above are also the renderer's, so this measures the method's logic, not
-the radii's anatomy. No real material with ground truth was available.
+Measured accuracy, mean 3D error per joint in cm, 2026-12-17 (README "Live input" says more):
+*rendered*: 150 scenes with a true body surface, D435-like depth noise and a detector error
+model (:mod:`~hri_gym.humans.live.accuracy`, ``python -m benchmarks.bench_live --accuracy 30``;
+the radii above are also the renderer's, so this measures the method's logic, not the radii's
+anatomy); *real*: 56 frames of the pose2sim wheel's calibrated videos, each camera's real
+MediaPipe landmarks alone, against MediaPipe triangulated from the four views (not ground
+truth) with depth rendered from that body (``--pose2sim``).
 
-=============== ====== ========= ====================
-joint           anchor per_joint per_joint from depth
-=============== ====== ========= ====================
-torso           8.6    2.8       83%
-neck            8.1    1.6       89%
-head            11.5   4.7       64%
-left shoulder   7.2    1.7       95%
-right shoulder  10.3   3.5       79%
-left elbow      12.0   4.2       80%
-right elbow     14.9   4.5       78%
-left hand       19.1   4.9       88%
-right hand      19.6   4.2       87%
-=============== ====== ========= ====================
+=============== ================ =================== ============ ===============
+joint           rendered: anchor rendered: per_joint real: anchor real: per_joint
+=============== ================ =================== ============ ===============
+torso           8.6              2.8                 11.3         4.3
+neck            8.1              1.6                 7.9          4.6
+head            11.5             4.5                 8.4          7.1
+left shoulder   7.2              1.7                 7.1          3.3
+right shoulder  10.3             3.5                 10.0         4.9
+left elbow      12.0             4.0                 15.3         5.1
+right elbow     14.9             4.2                 17.6         7.0
+left hand       19.1             3.2                 28.5         15.8
+right hand      19.6             3.2                 21.4         13.4
+=============== ================ =================== ============ ===============
 """
 
 from __future__ import annotations
