@@ -135,6 +135,9 @@ SCALE_PAIRS: tuple[tuple[int, int], ...] = (
     (R_ELBOW, R_HAND),
 )
 
+#: In per-joint mode, a measured joint agrees with an anchor and scale when it lies within this
+#: (m) of the skeleton they give (MediaPipe's shape is good to a few cm on the trunk).
+CONSENSUS_TOLERANCE = 0.12
 #: Joint order with left and right exchanged.
 _MIRROR = np.array([TORSO, NECK, HEAD, R_SHOULDER, L_SHOULDER, R_ELBOW, L_ELBOW, R_HAND, L_HAND])
 
@@ -450,6 +453,36 @@ class SkeletonBuilder:
             close &= depth > 0
         return bool(close.mean() >= cfg.covered_fraction)
 
+    def _consensus(
+        self, measured: Any, world9: np.ndarray, anchors: tuple[int, ...], pairs: tuple[tuple[int, int], ...]
+    ) -> tuple[tuple[int, ...], tuple[tuple[int, int], ...]]:
+        """``anchors`` and ``pairs`` with the anchor and scale pair first that most measured
+        joints agree with (within :data:`CONSENSUS_TOLERANCE`): a shoulder whose pixel sees
+        another body part (the detector not saying it is hidden) would otherwise misplace and
+        misscale the whole skeleton. Ties keep the given order."""
+        cfg = self.config
+        points = {j: measured(j) for j in range(N_JOINTS)}
+        seen = {j: p for j, p in points.items() if p is not None}
+        best, best_key = None, (-1, 0)
+        for rank, (anchor, (a, b)) in enumerate((x, y) for x in anchors for y in pairs):
+            if anchor not in seen or a not in seen or b not in seen:
+                continue
+            model = float(np.linalg.norm(world9[a] - world9[b]))
+            limb = float(np.linalg.norm(seen[a] - seen[b]))
+            if model < 1e-6 or limb < cfg.min_limb_length:
+                continue
+            scale = limb / model
+            if not cfg.scale_range[0] <= scale <= cfg.scale_range[1]:
+                continue
+            estimate = seen[anchor] + scale * (world9 - world9[anchor])
+            agree = sum(float(np.linalg.norm(p - estimate[j])) < CONSENSUS_TOLERANCE for j, p in seen.items())
+            if (agree, -rank) > best_key:
+                best, best_key = (anchor, (a, b)), (agree, -rank)
+        if best is None:
+            return anchors, pairs
+        anchor, pair = best
+        return (anchor, *(j for j in anchors if j != anchor)), (pair, *(p for p in pairs if p != pair))
+
     def _jump(self, world: np.ndarray, observed: np.ndarray, sources: tuple[str, ...]) -> tuple[float | None, bool]:
         """Mean square displacement (m^2) from the last accepted pose, and whether left and
         right must be exchanged: a frame too far from it that is within the jump limit with
@@ -513,6 +546,7 @@ class SkeletonBuilder:
             hidden = vis < cfg.hidden_visibility
             anchors = tuple(sorted(ANCHORS, key=lambda j: bool(hidden[j])))
             pairs = tuple(sorted(SCALE_PAIRS, key=lambda ab: bool(hidden[ab[0]] or hidden[ab[1]])))
+            anchors, pairs = self._consensus(measured, world9, anchors, pairs)
         anchor = next((j for j in anchors if measured(j) is not None), -1)
         if anchor < 0:
             return _empty_frame(t, NO_ANCHOR_DEPTH, pixels9, **extra)
