@@ -60,7 +60,8 @@ def test_astronaut_joints_found_where_a_person_would_put_them(astronaut, detecto
         lms = detector.detect(astronaut, k / 30)
         assert lms is not None
     assert lms.n_people == 1
-    builder = SkeletonBuilder(ASTRO_INTR, DEFAULT_CAMERA_POSE)
+    # the thesis's method (the depth here is a flat board, not a body)
+    builder = SkeletonBuilder(ASTRO_INTR, DEFAULT_CAMERA_POSE, lp.PoseConfig(depth_mode="anchor"))
     frame = builder.build(lms, astronaut_depth(), 0.1)
     assert frame.accepted, frame.reason
     for joint, ((u0, u1), (v0, v1)) in BOXES.items():
@@ -68,11 +69,15 @@ def test_astronaut_joints_found_where_a_person_would_put_them(astronaut, detecto
         assert u0 <= u <= u1 and v0 <= v <= v1, (joint, u, v)
     # the head, shoulders and elbows are observed with the default visibility threshold
     assert frame.valid[[HEAD, NECK, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW]].all()
-    # 3D: anchored at the left shoulder's depth (its skin, plus the shoulder's body radius),
-    # scaled by the shoulders (eq. 3.1)
+    # 3D: anchored at the left shoulder's depth, scaled by the shoulders (eq. 3.1)
     assert frame.anchor == L_SHOULDER and frame.scale_pair == (L_SHOULDER, R_SHOULDER)
-    assert frame.sources[L_SHOULDER] == "depth"
-    assert frame.camera_positions[L_SHOULDER, 2] == pytest.approx(DISTANCE + BODY_RADII[L_SHOULDER], abs=3e-3)
+    assert frame.camera_positions[L_SHOULDER, 2] == pytest.approx(DISTANCE, abs=1e-3)
+    # per-joint: the anchor shoulder from depth, a body radius behind the board
+    per_joint = SkeletonBuilder(ASTRO_INTR, DEFAULT_CAMERA_POSE).build(lms, astronaut_depth(), 0.1)
+    assert per_joint.accepted, per_joint.reason
+    a = per_joint.anchor
+    assert a in (L_SHOULDER, R_SHOULDER) and per_joint.sources[a] == "depth"
+    assert per_joint.camera_positions[a, 2] == pytest.approx(DISTANCE + BODY_RADII[a], abs=3e-3)
     width = np.linalg.norm(frame.positions[L_SHOULDER] - frame.positions[R_SHOULDER])
     assert 0.3 < width < 0.5 and 0.5 < frame.scale < 2
     p = frame.positions  # world: camera at the robot base looking along +x, person facing it

@@ -413,6 +413,7 @@ class SkeletonBuilder:
         self._last_positions: np.ndarray | None = None
         self._last_valid: np.ndarray | None = None
         self._last_from_depth = np.zeros(N_JOINTS, dtype=bool)
+        self._last_choice: tuple[int, tuple[int, int]] | None = None
         self._last_time = -math.inf
         self.counts.clear()
 
@@ -454,17 +455,25 @@ class SkeletonBuilder:
         return bool(close.mean() >= cfg.covered_fraction)
 
     def _consensus(
-        self, measured: Any, world9: np.ndarray, anchors: tuple[int, ...], pairs: tuple[tuple[int, int], ...]
+        self, measured: Any, world9: np.ndarray, anchors: tuple[int, ...], pairs: tuple[tuple[int, int], ...],
+        hidden: np.ndarray,
     ) -> tuple[tuple[int, ...], tuple[tuple[int, int], ...]]:
-        """``anchors`` and ``pairs`` with the anchor and scale pair first that most measured
-        joints agree with (within :data:`CONSENSUS_TOLERANCE`): a shoulder whose pixel sees
-        another body part (the detector not saying it is hidden) would otherwise misplace and
-        misscale the whole skeleton. Ties keep the given order."""
+        """``anchors`` and ``pairs`` with the anchor and scale pair first that most measured,
+        unhidden joints agree with (within :data:`CONSENSUS_TOLERANCE`): a shoulder whose pixel
+        sees another body part (the detector not saying it is hidden) would otherwise misplace
+        and misscale the whole skeleton. Unhidden candidates only, where there are any; the
+        previous frame's choice gets two votes more (a change of anchor moves the joints taken
+        from the model, so it must not flip between frames on near ties: on the pose2sim
+        footage with one vote, 34 jump rejections in 400 frames; with two, 4); other ties keep
+        the given order."""
         cfg = self.config
         points = {j: measured(j) for j in range(N_JOINTS)}
         seen = {j: p for j, p in points.items() if p is not None}
+        voters = {j: p for j, p in seen.items() if not hidden[j]} or seen
+        open_anchors = [x for x in anchors if x in voters] or [x for x in anchors if x in seen]
+        open_pairs = [y for y in pairs if y[0] in voters and y[1] in voters] or list(pairs)
         best, best_key = None, (-1, 0)
-        for rank, (anchor, (a, b)) in enumerate((x, y) for x in anchors for y in pairs):
+        for rank, (anchor, (a, b)) in enumerate((x, y) for x in open_anchors for y in open_pairs):
             if anchor not in seen or a not in seen or b not in seen:
                 continue
             model = float(np.linalg.norm(world9[a] - world9[b]))
@@ -475,11 +484,13 @@ class SkeletonBuilder:
             if not cfg.scale_range[0] <= scale <= cfg.scale_range[1]:
                 continue
             estimate = seen[anchor] + scale * (world9 - world9[anchor])
-            agree = sum(float(np.linalg.norm(p - estimate[j])) < CONSENSUS_TOLERANCE for j, p in seen.items())
+            agree = sum(float(np.linalg.norm(p - estimate[j])) < CONSENSUS_TOLERANCE for j, p in voters.items())
+            agree += 2 * ((anchor, (a, b)) == self._last_choice)
             if (agree, -rank) > best_key:
                 best, best_key = (anchor, (a, b)), (agree, -rank)
         if best is None:
             return anchors, pairs
+        self._last_choice = best
         anchor, pair = best
         return (anchor, *(j for j in anchors if j != anchor)), (pair, *(p for p in pairs if p != pair))
 
@@ -493,10 +504,13 @@ class SkeletonBuilder:
 
         def mse(w: np.ndarray, obs: np.ndarray, depth: np.ndarray) -> float | None:
             both = obs & last_valid
-            # A joint whose source changed (depth <-> model) moves by the two estimates'
-            # difference, not by the person's motion: compared only when no joint kept its source.
+            # Measured joints move with the person; a model estimate also moves when the anchor
+            # or the scale pair changes, and a joint whose source changed (depth <-> model) by
+            # the two estimates' difference. So: the joints measured in both frames where there
+            # are 3, else those that kept their source, else all.
+            measured_both = both & depth & self._last_from_depth
             same = both & (depth == self._last_from_depth)
-            both = same if same.any() else both
+            both = measured_both if measured_both.sum() >= 3 else same if same.any() else both
             if not both.any():
                 return None
             return float(np.mean(np.sum((w[both] - last[both]) ** 2, axis=1)))
@@ -546,7 +560,7 @@ class SkeletonBuilder:
             hidden = vis < cfg.hidden_visibility
             anchors = tuple(sorted(ANCHORS, key=lambda j: bool(hidden[j])))
             pairs = tuple(sorted(SCALE_PAIRS, key=lambda ab: bool(hidden[ab[0]] or hidden[ab[1]])))
-            anchors, pairs = self._consensus(measured, world9, anchors, pairs)
+            anchors, pairs = self._consensus(measured, world9, anchors, pairs, hidden)
         anchor = next((j for j in anchors if measured(j) is not None), -1)
         if anchor < 0:
             return _empty_frame(t, NO_ANCHOR_DEPTH, pixels9, **extra)
