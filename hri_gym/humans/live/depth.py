@@ -41,15 +41,15 @@ truth) with depth rendered from that body (``--pose2sim``).
 =============== ================ =================== ============ ===============
 joint           rendered: anchor rendered: per_joint real: anchor real: per_joint
 =============== ================ =================== ============ ===============
-torso           8.6              2.8                 11.3         4.3
-neck            8.1              1.6                 7.9          4.6
-head            11.5             4.5                 8.4          7.1
-left shoulder   7.2              1.7                 7.1          3.3
-right shoulder  10.3             3.5                 10.0         4.9
-left elbow      12.0             4.0                 15.3         5.1
-right elbow     14.9             4.2                 17.6         7.0
-left hand       19.1             3.2                 28.5         15.8
-right hand      19.6             3.2                 21.4         13.4
+torso           8.6              2.4                 11.3         3.0
+neck            8.1              1.7                 7.9          3.6
+head            11.5             3.4                 8.4          7.2
+left shoulder   7.2              2.7                 7.1          2.6
+right shoulder  10.3             2.7                 10.0         3.6
+left elbow      12.0             3.6                 15.3         3.5
+right elbow     14.9             3.8                 17.6         6.2
+left hand       19.1             2.7                 28.5         14.1
+right hand      19.6             3.0                 21.4         12.4      13.4
 =============== ================ =================== ============ ===============
 """
 
