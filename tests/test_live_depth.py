@@ -197,3 +197,24 @@ def test_per_joint_beats_the_thesis_anchor_on_noisy_rendered_scenes():
     assert all(r.swaps == 0 for r in results if r.mode == "per_joint")
     assert map_landmarks(BODY_LANDMARKS).shape == (N_JOINTS, 3)
     assert L_ELBOW < L_HAND
+
+
+def test_an_arm_pointing_at_the_camera_over_the_anchor_shoulder():
+    """The left arm points at the camera and covers the left shoulder's pixel, which MediaPipe
+    still reports as visible: the thesis anchors the whole skeleton on the arm (about 0.24 m
+    too near); per-joint picks the anchor the other joints agree with."""
+    shape = pose_arm(BODY_LANDMARKS, "left", (0.0, 0.0, -1.0), (0.0, -0.3, -1.0))
+    points = body_points(distance=2.0, hip_below_camera=0.2, shape=shape)
+    depth = render_body(INTR, points)
+    truth = true_skeleton(points)
+    u, v = np.round(INTR.project(truth[L_SHOULDER])).astype(int)
+    assert depth[v, u] < truth[L_SHOULDER, 2] - 0.2  # the arm covers the shoulder
+    lms = landmarks_from_points(points, INTR)
+    thesis = build(lms, depth, mode="anchor")
+    assert thesis.accepted and thesis.anchor == L_SHOULDER
+    assert np.linalg.norm(thesis.camera_positions - truth, axis=1).min() > 0.2
+    f = build(lms, depth)
+    assert f.accepted and f.anchor == R_SHOULDER
+    assert f.sources[L_SHOULDER] == "model:off_body"
+    err = np.linalg.norm(f.camera_positions - truth, axis=1)
+    assert err.max() < 0.05, err
