@@ -359,3 +359,10 @@ def test_live_command_start_up_errors(tmp_path, capsys):
     assert "not a rotation" in capsys.readouterr().err
     assert main(["--camera", str(tmp_path), "--show", "none"]) == 2  # a folder without frames
     assert "intrinsics.json" in capsys.readouterr().err
+
+
+def test_live_name_takes_the_depth_mode(tmp_path):
+    with pytest.raises(ValueError, match="depth must be one of per_joint, anchor"):
+        make_live_human("live:nowhere.db3?depth=both")
+    with pytest.raises(ValueError, match="depth="):
+        make_live_human("live:nowhere.db3?deep=anchor")

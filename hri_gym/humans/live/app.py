@@ -39,7 +39,14 @@ from hri_gym.humans.live.camera import (
     load_calibration,
     open_camera,
 )
-from hri_gym.humans.live.pose import REASONS, LivePipeline, PoseConfig, SkeletonFrame, make_detector
+from hri_gym.humans.live.pose import (
+    DEPTH_MODES,
+    REASONS,
+    LivePipeline,
+    PoseConfig,
+    SkeletonFrame,
+    make_detector,
+)
 from hri_gym.humans.skeleton import HEAD, L_HAND, R_HAND, SEGMENTS, TORSO_TRIANGLE, HumanPose
 
 __all__ = ["draw_overlay", "has_display", "main"]
@@ -78,6 +85,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scale-range", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
                    help="accepted scale factor range (default 0.5 2)")
     p.add_argument("--max-jump-mse", type=float, default=None, help="jump check threshold, m^2 (default 0.01)")
+    p.add_argument("--depth-mode", choices=DEPTH_MODES, default=None,
+                   help="per_joint (default: each joint from its own depth sample) or anchor (the thesis)")
     p.add_argument("--quiet", action="store_true", help="no per-second status line")
     return p
 
@@ -222,6 +231,8 @@ def _config(args: argparse.Namespace) -> PoseConfig:
         kwargs["scale_range"] = tuple(args.scale_range)
     if args.max_jump_mse is not None:
         kwargs["max_jump_mse"] = args.max_jump_mse
+    if args.depth_mode is not None:
+        kwargs["depth_mode"] = args.depth_mode
     return PoseConfig(**kwargs)
 
 

@@ -42,6 +42,7 @@ from hri_gym.humans.live.camera import (
     open_camera,
 )
 from hri_gym.humans.live.pose import (
+    DEPTH_MODES,
     LivePipeline,
     PoseConfig,
     PoseDetector,
@@ -398,7 +399,8 @@ def make_live_human(name: str, floor_z: float = 0.0) -> HumanSource:
     * ``"live:<camera>"``: ``<camera>`` as :func:`~hri_gym.humans.live.camera.open_camera`
       takes it (``realsense:<serial>``, a ``.db3``/``.bag`` session file, a frame folder);
     * options after ``?``, joined by ``&``: ``calibration=<file>``, ``detector=tasks:<model>``,
-      ``timeout=<s>``, ``publish=<address>`` (e.g. ``live:session.db3?calibration=cam.json``);
+      ``timeout=<s>``, ``publish=<address>``, ``depth=per_joint|anchor`` (the thesis's method)
+      (e.g. ``live:session.bag?calibration=cam.json&depth=anchor``);
     * ``"zmq://host:port"`` or ``"tcp://host:port"``: subscribe to a camera process
       (option ``?timeout=<s>``);
     * ``"<file>.skeleton.csv"``: replay a recorded skeleton stream in its world frame.
@@ -416,10 +418,15 @@ def make_live_human(name: str, floor_z: float = 0.0) -> HumanSource:
         return SkeletonStreamHuman(name)
     base, _, query = name.partition("?")
     options = {k: v[-1] for k, v in parse_qs(query, keep_blank_values=True).items()}
-    unknown = set(options) - {"calibration", "detector", "timeout", "publish"}
+    unknown = set(options) - {"calibration", "detector", "timeout", "publish", "depth"}
     if unknown:
         raise ValueError(f"unknown live source option(s) {sorted(unknown)} in {name!r}; "
-                         "use calibration=, detector=, timeout=, publish=")
+                         "use calibration=, detector=, timeout=, publish=, depth=")
+    config = None
+    if "depth" in options:
+        if options["depth"] not in DEPTH_MODES:
+            raise ValueError(f"depth must be one of {', '.join(DEPTH_MODES)} in {name!r}")
+        config = PoseConfig(depth_mode=options["depth"])
     try:
         timeout = float(options.get("timeout", DEFAULT_TIMEOUT_S))
     except ValueError:
@@ -436,5 +443,5 @@ def make_live_human(name: str, floor_z: float = 0.0) -> HumanSource:
         raise ValueError(f"{name!r} is not a live source name (live, live:<camera>, zmq://host:port)")
     return LiveHuman.from_camera(
         camera, calibration=options.get("calibration") or None, detector=options.get("detector") or None,
-        publish=options.get("publish") or None, timeout_s=timeout, floor_z=floor_z,
+        publish=options.get("publish") or None, timeout_s=timeout, floor_z=floor_z, config=config,
     )
