@@ -10,6 +10,7 @@ skimage_data = pytest.importorskip("skimage.data", reason="scikit-image is not i
 
 from hri_gym.humans.live import pose as lp  # noqa: E402
 from hri_gym.humans.live.camera import DEFAULT_CAMERA_POSE, ArrayCamera, Intrinsics  # noqa: E402
+from hri_gym.humans.live.depth import BODY_RADII  # noqa: E402
 from hri_gym.humans.live.pose import LivePipeline, MediaPipePose, SkeletonBuilder  # noqa: E402
 from hri_gym.humans.live.synthetic import paste_image  # noqa: E402
 from hri_gym.humans.skeleton import (  # noqa: E402
@@ -59,7 +60,8 @@ def test_astronaut_joints_found_where_a_person_would_put_them(astronaut, detecto
         lms = detector.detect(astronaut, k / 30)
         assert lms is not None
     assert lms.n_people == 1
-    builder = SkeletonBuilder(ASTRO_INTR, DEFAULT_CAMERA_POSE)
+    # the thesis's method (the depth here is a flat board, not a body)
+    builder = SkeletonBuilder(ASTRO_INTR, DEFAULT_CAMERA_POSE, lp.PoseConfig(depth_mode="anchor"))
     frame = builder.build(lms, astronaut_depth(), 0.1)
     assert frame.accepted, frame.reason
     for joint, ((u0, u1), (v0, v1)) in BOXES.items():
@@ -70,6 +72,12 @@ def test_astronaut_joints_found_where_a_person_would_put_them(astronaut, detecto
     # 3D: anchored at the left shoulder's depth, scaled by the shoulders (eq. 3.1)
     assert frame.anchor == L_SHOULDER and frame.scale_pair == (L_SHOULDER, R_SHOULDER)
     assert frame.camera_positions[L_SHOULDER, 2] == pytest.approx(DISTANCE, abs=1e-3)
+    # per-joint: the anchor shoulder from depth, a body radius behind the board
+    per_joint = SkeletonBuilder(ASTRO_INTR, DEFAULT_CAMERA_POSE).build(lms, astronaut_depth(), 0.1)
+    assert per_joint.accepted, per_joint.reason
+    a = per_joint.anchor
+    assert a in (L_SHOULDER, R_SHOULDER) and per_joint.sources[a] == "depth"
+    assert per_joint.camera_positions[a, 2] == pytest.approx(DISTANCE + BODY_RADII[a], abs=3e-3)
     width = np.linalg.norm(frame.positions[L_SHOULDER] - frame.positions[R_SHOULDER])
     assert 0.3 < width < 0.5 and 0.5 < frame.scale < 2
     p = frame.positions  # world: camera at the robot base looking along +x, person facing it
@@ -188,3 +196,25 @@ def test_two_people_give_one_coherent_skeleton(astronaut, detector):
         assert (u < 320).all() or (u >= 320).all(), u
         sides.add(bool(u[0] >= 320))
     assert len(sides) == 1  # the same person in every frame
+
+
+def test_real_d435_recording_has_nobody_in_it():
+    """The SDK-recorded office scene (a wall, a backpack, a board) through the whole pipeline:
+    read, aligned, nobody detected, not taken for a covered camera."""
+    pytest.importorskip("pyrealsense2", reason="pyrealsense2 (the live extra) is not installed")
+    from pathlib import Path
+
+    from hri_gym.humans.live.camera import open_camera
+
+    bag = Path("/work/shared/data/camera/d435_office_640x480.bag")
+    if not bag.is_file():
+        pytest.skip(f"the real D435 recording {bag} is absent")
+    pipe = LivePipeline(open_camera(bag), MediaPipePose())
+    try:
+        outs = []
+        while (out := pipe.step()) is not None:
+            outs.append(out)
+    finally:
+        pipe.close()
+    assert len(outs) == 1
+    assert outs[0].reason == lp.NO_PERSON and not outs[0].covered

@@ -15,13 +15,20 @@ The stages, each a function or class of its own so it can be tested on synthetic
    x_p2(MediaPipe)|`` for the shoulders, falling back to a shoulder and its elbow, then an elbow
    and its hand; the skeleton is MediaPipe's shape scaled by ``s_f`` about the anchor (about
    the torso with ``scale_about="torso"``, as the thesis words it).
-5. **Checks** (thesis 3.5): camera covered (nobody detected and the depth image mostly too
-   close), scale factor outside ``scale_range``, measured limb shorter than
-   ``min_limb_length``, jump from the previous pose (mean square joint displacement above
-   ``max_jump_mse``). A rejected frame has no valid joint; its reason is counted.
-6. **World frame**: through the :class:`~hri_gym.humans.live.camera.CameraPose`.
+5. **Per-joint depth** (``depth_mode="per_joint"``, the default; beyond the thesis): every
+   observed joint placed by its own depth sample, moved from the skin to the joint's centre,
+   checked against the bones, falling back to the estimate of 4 where the depth is missing or
+   inconsistent (:mod:`~hri_gym.humans.live.depth`). ``depth_mode="anchor"`` is the thesis's
+   method: the estimate of 4 for every joint.
+6. **Checks** (thesis 3.5): camera covered (nobody detected and the depth image mostly too
+   close), scale factor outside ``scale_range`` or measured limb shorter than
+   ``min_limb_length`` for every pair that could give the scale (a foreshortened pair, as the
+   shoulders of a person seen from the side, hands over to the next), jump from the previous
+   pose (mean square joint displacement above ``max_jump_mse``). A rejected frame has no valid
+   joint; its reason is counted.
+7. **World frame**: through the :class:`~hri_gym.humans.live.camera.CameraPose`.
 
-:class:`SkeletonBuilder` does 2-6 with numpy only; :class:`LivePipeline` joins a frame source, a
+:class:`SkeletonBuilder` does 2-7 with numpy only; :class:`LivePipeline` joins a frame source, a
 detector and a builder.
 """
 
@@ -46,12 +53,20 @@ from hri_gym.humans.live.camera import (
     FrameSource,
     Intrinsics,
 )
+from hri_gym.humans.live.depth import (
+    BODY_RADII,
+    MODEL_DEPTH_TOLERANCE,
+    NOT_OBSERVED,
+    place_joints,
+    surface_to_centre,
+)
 from hri_gym.humans.skeleton import (
     HEAD,
     L_ELBOW,
     L_HAND,
     L_SHOULDER,
     N_JOINTS,
+    NECK,
     R_ELBOW,
     R_HAND,
     R_SHOULDER,
@@ -61,6 +76,7 @@ from hri_gym.humans.skeleton import (
 
 __all__ = [
     "ANCHORS",
+    "DEPTH_MODES",
     "LANDMARK_NAMES",
     "MAPPING",
     "REASONS",
@@ -119,6 +135,12 @@ SCALE_PAIRS: tuple[tuple[int, int], ...] = (
     (R_ELBOW, R_HAND),
 )
 
+#: In per-joint mode, a measured joint agrees with an anchor and scale when it lies within this
+#: (m) of the skeleton they give (MediaPipe's shape is good to a few cm on the trunk).
+CONSENSUS_TOLERANCE = 0.12
+#: Joint order with left and right exchanged.
+_MIRROR = np.array([TORSO, NECK, HEAD, R_SHOULDER, L_SHOULDER, R_ELBOW, L_ELBOW, R_HAND, L_HAND])
+
 _ANCHOR_TEXT = {L_SHOULDER: "left shoulder", R_SHOULDER: "right shoulder", HEAD: "nose"}
 _PAIR_TEXT = dict(zip(SCALE_PAIRS, ("shoulders", "left upper arm", "right upper arm", "left forearm",
                                     "right forearm"), strict=True))
@@ -134,6 +156,8 @@ SCALE_OUT_OF_RANGE = "scale_out_of_range"
 JUMP = "jump"
 REASONS: tuple[str, ...] = (OK, NO_PERSON, COVERED, NO_ANCHOR_DEPTH, NO_SCALE, SHORT_LIMB,
                             SCALE_OUT_OF_RANGE, JUMP)
+#: How joints other than the anchor get their depth (PoseConfig.depth_mode).
+DEPTH_MODES: tuple[str, ...] = ("per_joint", "anchor")
 
 
 def map_landmarks(points: npt.ArrayLike) -> np.ndarray:
@@ -204,6 +228,25 @@ class PoseConfig:
             gives the RealSense no depth at all).
         scale_about: ``"anchor"`` (default: the measured anchor stays where the depth put it) or
             ``"torso"`` (the thesis's wording; moves the anchor when ``s_f != 1``).
+        depth_mode: ``"per_joint"`` (default: each joint from its own depth sample where it is
+            consistent) or ``"anchor"`` (the thesis: one depth sample, MediaPipe's shape).
+        joint_window: side (pixels, odd) of each joint's depth patch in per-joint mode.
+        layer_gap: a jump (m) between sorted depth samples that separates two surfaces (the
+            body and the wall behind, a hand and the torso behind it).
+        bone_tolerance: ``(shorter, longer, absolute m)``: how far a joint's distance from its
+            parent may fall short of, or exceed, the scaled bone length (fractions of it, at
+            least ``absolute``) before its depth is taken as off the body. Longer is looser:
+            on the pose2sim footage the true forearm was 1.06-1.22 times MediaPipe's scaled one
+            (median; 90th percentile 1.47-1.64), its bones along the optical axis being short.
+        model_slack: extra tolerance (m) when the parent joint is itself the model estimate.
+        body_radii: ``(9,)`` skin-to-joint distances (m), see
+            :data:`~hri_gym.humans.live.depth.BODY_RADII`.
+        hidden_visibility: in per-joint mode, a joint seen with less visibility than this is
+            probably hidden behind another body part (MediaPipe gives visible joints about 0.99):
+            it keeps the model estimate, and is the anchor or gives the scale only when no
+            unhidden joint can.
+        model_depth_tolerance: ``(9,)`` how far (m) a joint's measured depth may lie from the
+            MediaPipe estimate's, see :data:`~hri_gym.humans.live.depth.MODEL_DEPTH_TOLERANCE`.
     """
 
     min_visibility: float = 0.3
@@ -219,6 +262,14 @@ class PoseConfig:
     covered_fraction: float = 0.7
     no_depth_is_close: bool = True
     scale_about: str = "anchor"
+    depth_mode: str = "per_joint"
+    joint_window: int = 7
+    layer_gap: float = 0.05
+    bone_tolerance: tuple[float, float, float] = (0.2, 0.5, 0.04)
+    model_slack: float = 0.15
+    body_radii: tuple[float, ...] = tuple(float(r) for r in BODY_RADII)
+    model_depth_tolerance: tuple[float, ...] = tuple(float(r) for r in MODEL_DEPTH_TOLERANCE)
+    hidden_visibility: float = 0.75
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, what: str) -> None:
@@ -241,6 +292,19 @@ class PoseConfig:
         check("covered_depth", fin(self.covered_depth) and self.covered_depth > 0, "> 0 m")
         check("covered_fraction", fin(self.covered_fraction) and 0 < self.covered_fraction <= 1, "in (0, 1]")
         check("scale_about", self.scale_about in ("anchor", "torso"), "'anchor' or 'torso'")
+        check("depth_mode", self.depth_mode in DEPTH_MODES, " or ".join(map(repr, DEPTH_MODES)))
+        check("joint_window", isinstance(self.joint_window, int) and self.joint_window >= 1
+              and self.joint_window % 2 == 1, "an odd number of pixels >= 1")
+        check("layer_gap", fin(self.layer_gap) and self.layer_gap > 0, "> 0 m")
+        check("bone_tolerance", len(self.bone_tolerance) == 3
+              and all(fin(x) and x >= 0 for x in self.bone_tolerance), "(shorter >= 0, longer >= 0, absolute >= 0 m)")
+        check("model_slack", fin(self.model_slack) and self.model_slack >= 0, ">= 0 m")
+        radii = np.asarray(self.body_radii, dtype=float)
+        check("body_radii", radii.shape == (N_JOINTS,) and bool(np.isfinite(radii).all())
+              and bool((radii >= 0).all()) and bool((radii < 0.3).all()), "9 distances in [0, 0.3) m")
+        check("hidden_visibility", fin(self.hidden_visibility) and 0 <= self.hidden_visibility <= 1, "in [0, 1]")
+        tol = np.asarray(self.model_depth_tolerance, dtype=float)
+        check("model_depth_tolerance", tol.shape == (N_JOINTS,) and bool((tol > 0).all()), "9 distances > 0 m")
 
 
 @dataclass(frozen=True)
@@ -262,6 +326,12 @@ class SkeletonFrame:
         jump_mse: mean square joint displacement from the previous accepted pose (m^2, NaN
             when there was none to compare with).
         n_people: people the detector found.
+        sources: per joint, where its position came from: ``"depth"`` (its own depth sample),
+            ``"model"`` (the anchored, scaled MediaPipe estimate; ``"model:hole"``,
+            ``"model:off_body"`` or ``"model:hidden"`` say why per-joint depth was not used), or
+            ``"none"``.
+        relabelled: the detector had swapped left and right (the frame matched the previous
+            pose only with them exchanged); the joints carry the track's labels.
     """
 
     time: float
@@ -277,6 +347,8 @@ class SkeletonFrame:
     limb_length: float = math.nan
     jump_mse: float = math.nan
     n_people: int = 0
+    sources: tuple[str, ...] = (NOT_OBSERVED,) * N_JOINTS
+    relabelled: bool = False
 
     @property
     def accepted(self) -> bool:
@@ -296,8 +368,10 @@ class SkeletonFrame:
             return "nobody detected"
         if not self.accepted:
             return f"rejected: {self.reason}"
-        return (f"ok {int(self.valid.sum())}/9 joints, anchor {_ANCHOR_TEXT[self.anchor]}, "
-                f"scale {self.scale:.2f} ({_PAIR_TEXT[self.scale_pair]})")
+        pair = self.scale_pair if self.scale_pair in _PAIR_TEXT else self.scale_pair[::-1]
+        depth = sum(s == "depth" for s in self.sources)
+        return (f"ok {int(self.valid.sum())}/9 joints ({depth} from depth), anchor {_ANCHOR_TEXT[self.anchor]}, "
+                f"scale {self.scale:.2f} ({_PAIR_TEXT.get(pair, 'mirrored')})")
 
 
 def _empty_frame(t: float, reason: str, pixels: np.ndarray | None = None, covered: bool = False,
@@ -338,6 +412,8 @@ class SkeletonBuilder:
         """Forget the previous pose (a new track) and the counts."""
         self._last_positions: np.ndarray | None = None
         self._last_valid: np.ndarray | None = None
+        self._last_from_depth = np.zeros(N_JOINTS, dtype=bool)
+        self._last_choice: tuple[int, tuple[int, int]] | None = None
         self._last_time = -math.inf
         self.counts.clear()
 
@@ -378,6 +454,75 @@ class SkeletonBuilder:
             close &= depth > 0
         return bool(close.mean() >= cfg.covered_fraction)
 
+    def _consensus(
+        self, measured: Any, world9: np.ndarray, anchors: tuple[int, ...], pairs: tuple[tuple[int, int], ...],
+        hidden: np.ndarray,
+    ) -> tuple[tuple[int, ...], tuple[tuple[int, int], ...]]:
+        """``anchors`` and ``pairs`` with the anchor and scale pair first that most measured,
+        unhidden joints agree with (within :data:`CONSENSUS_TOLERANCE`): a shoulder whose pixel
+        sees another body part (the detector not saying it is hidden) would otherwise misplace
+        and misscale the whole skeleton. Unhidden candidates only, where there are any; the
+        previous frame's choice gets two votes more (a change of anchor moves the joints taken
+        from the model, so it must not flip between frames on near ties: on the pose2sim
+        footage with one vote, 34 jump rejections in 400 frames; with two, 4); other ties keep
+        the given order."""
+        cfg = self.config
+        points = {j: measured(j) for j in range(N_JOINTS)}
+        seen = {j: p for j, p in points.items() if p is not None}
+        voters = {j: p for j, p in seen.items() if not hidden[j]} or seen
+        open_anchors = [x for x in anchors if x in voters] or [x for x in anchors if x in seen]
+        open_pairs = [y for y in pairs if y[0] in voters and y[1] in voters] or list(pairs)
+        best, best_key = None, (-1, 0)
+        for rank, (anchor, (a, b)) in enumerate((x, y) for x in open_anchors for y in open_pairs):
+            if anchor not in seen or a not in seen or b not in seen:
+                continue
+            model = float(np.linalg.norm(world9[a] - world9[b]))
+            limb = float(np.linalg.norm(seen[a] - seen[b]))
+            if model < 1e-6 or limb < cfg.min_limb_length:
+                continue
+            scale = limb / model
+            if not cfg.scale_range[0] <= scale <= cfg.scale_range[1]:
+                continue
+            estimate = seen[anchor] + scale * (world9 - world9[anchor])
+            agree = sum(float(np.linalg.norm(p - estimate[j])) < CONSENSUS_TOLERANCE for j, p in voters.items())
+            agree += 2 * ((anchor, (a, b)) == self._last_choice)
+            if (agree, -rank) > best_key:
+                best, best_key = (anchor, (a, b)), (agree, -rank)
+        if best is None:
+            return anchors, pairs
+        self._last_choice = best
+        anchor, pair = best
+        return (anchor, *(j for j in anchors if j != anchor)), (pair, *(p for p in pairs if p != pair))
+
+    def _jump(self, world: np.ndarray, observed: np.ndarray, sources: tuple[str, ...]) -> tuple[float | None, bool]:
+        """Mean square displacement (m^2) from the last accepted pose, and whether left and
+        right must be exchanged: a frame too far from it that is within the jump limit with
+        them exchanged (the value is then the exchanged one)."""
+        last, last_valid = self._last_positions, self._last_valid
+        assert last is not None and last_valid is not None
+        from_depth = np.array([s == "depth" for s in sources])
+
+        def mse(w: np.ndarray, obs: np.ndarray, depth: np.ndarray) -> float | None:
+            both = obs & last_valid
+            # Measured joints move with the person; a model estimate also moves when the anchor
+            # or the scale pair changes, and a joint whose source changed (depth <-> model) by
+            # the two estimates' difference. So: the joints measured in both frames where there
+            # are 3, else those that kept their source, else all.
+            measured_both = both & depth & self._last_from_depth
+            same = both & (depth == self._last_from_depth)
+            both = measured_both if measured_both.sum() >= 3 else same if same.any() else both
+            if not both.any():
+                return None
+            return float(np.mean(np.sum((w[both] - last[both]) ** 2, axis=1)))
+
+        straight = mse(world, observed, from_depth)
+        if straight is None or straight <= self.config.max_jump_mse:
+            return straight, False  # labels are exchanged only to save a frame from the jump check
+        crossed = mse(world[_MIRROR], observed[_MIRROR], from_depth[_MIRROR])
+        if crossed is not None and crossed <= self.config.max_jump_mse:
+            return crossed, True
+        return straight, False
+
     # -- the whole frame ----------------------------------------------------------------------
 
     def build(self, landmarks: Landmarks | None, depth: np.ndarray, t: float) -> SkeletonFrame:
@@ -403,31 +548,47 @@ class SkeletonBuilder:
             """Camera-frame position of joint ``j`` from its pixel and depth (None: no depth)."""
             if j not in depth_cache:
                 z = self.depth_at(depth, pixels9[j]) if observed[j] else math.nan
-                depth_cache[j] = None if math.isnan(z) else self.intrinsics.deproject(pixels9[j], z)
+                p = None if math.isnan(z) else self.intrinsics.deproject(pixels9[j], z)
+                if p is not None and cfg.depth_mode == "per_joint":  # the joint's centre, not its skin
+                    p = surface_to_centre(p, cfg.body_radii[j])
+                depth_cache[j] = p
             return depth_cache[j]
 
-        anchor = next((j for j in ANCHORS if measured(j) is not None), -1)
+        anchors, pairs, hidden = ANCHORS, SCALE_PAIRS, np.zeros(N_JOINTS, dtype=bool)
+        if cfg.depth_mode == "per_joint":  # hidden joints last: their pixels see another body part
+            vis = np.array([landmarks.visibility[_MEMBERS[j]].mean() for j in range(N_JOINTS)])
+            hidden = vis < cfg.hidden_visibility
+            anchors = tuple(sorted(ANCHORS, key=lambda j: bool(hidden[j])))
+            pairs = tuple(sorted(SCALE_PAIRS, key=lambda ab: bool(hidden[ab[0]] or hidden[ab[1]])))
+            anchors, pairs = self._consensus(measured, world9, anchors, pairs, hidden)
+        anchor = next((j for j in anchors if measured(j) is not None), -1)
         if anchor < 0:
             return _empty_frame(t, NO_ANCHOR_DEPTH, pixels9, **extra)
         extra["anchor"] = anchor
-        pair, limb, scale = (-1, -1), math.nan, math.nan
-        for a, b in SCALE_PAIRS:
+        failure, pair, limb, scale = "", (-1, -1), math.nan, math.nan
+        for a, b in pairs:
             pa, pb = measured(a), measured(b)
             if pa is None or pb is None:
                 continue
             model = float(np.linalg.norm(world9[a] - world9[b]))
             if model < 1e-6:
                 continue
-            pair, limb = (a, b), float(np.linalg.norm(pa - pb))
-            scale = limb / model
-            break
+            limb_ab = float(np.linalg.norm(pa - pb))
+            scale_ab = limb_ab / model
+            if limb_ab < cfg.min_limb_length:
+                why = SHORT_LIMB
+            elif not (cfg.scale_range[0] <= scale_ab <= cfg.scale_range[1]):
+                why = SCALE_OUT_OF_RANGE
+            else:
+                failure, pair, limb, scale = "", (a, b), limb_ab, scale_ab
+                break
+            if not failure:  # the first pair's failure is the one reported
+                failure, pair, limb, scale = why, (a, b), limb_ab, scale_ab
         extra.update(scale=scale, scale_pair=pair, limb_length=limb)
         if pair[0] < 0:
             return _empty_frame(t, NO_SCALE, pixels9, **extra)
-        if limb < cfg.min_limb_length:
-            return _empty_frame(t, SHORT_LIMB, pixels9, **extra)
-        if not (cfg.scale_range[0] <= scale <= cfg.scale_range[1]):
-            return _empty_frame(t, SCALE_OUT_OF_RANGE, pixels9, **extra)
+        if failure:
+            return _empty_frame(t, failure, pixels9, **extra)
 
         anchor_cam = measured(anchor)
         assert anchor_cam is not None
@@ -436,18 +597,36 @@ class SkeletonBuilder:
         else:  # thesis wording: the torso stays where the unscaled skeleton put it
             torso_cam = anchor_cam + (world9[TORSO] - world9[anchor])
             cam = torso_cam + scale * (world9 - world9[TORSO])
+        if cfg.depth_mode == "per_joint":
+            placed = place_joints(
+                cam, pixels9, observed, depth, self.intrinsics, anchor, window=cfg.joint_window,
+                depth_range=cfg.depth_range, min_fraction=cfg.min_depth_fraction, layer_gap=cfg.layer_gap,
+                bone_tolerance=cfg.bone_tolerance, model_slack=cfg.model_slack,
+                radii=np.asarray(cfg.body_radii), model_tolerance=np.asarray(cfg.model_depth_tolerance),
+                hidden=hidden,
+            )
+            cam, sources = placed.positions, placed.sources
+        else:
+            sources = tuple("model" if o else NOT_OBSERVED for o in observed)
+        extra["sources"] = sources
         world = self.camera_pose.to_world(cam)
 
         if self._last_positions is not None and t - self._last_time <= cfg.jump_reset_s:
-            both = observed & self._last_valid
-            if both.any():
-                mse = float(np.mean(np.sum((world[both] - self._last_positions[both]) ** 2, axis=1)))
+            mse, swap = self._jump(world, observed, sources)
+            if swap:  # the detector swapped left and right: the track's labels are kept
+                world, cam, pixels9, observed = (a[_MIRROR] for a in (world, cam, pixels9, observed))
+                sources = tuple(sources[j] for j in _MIRROR)
+                a, b = extra["scale_pair"]
+                extra.update(sources=sources, relabelled=True, anchor=int(_MIRROR[extra["anchor"]]),
+                             scale_pair=(int(_MIRROR[a]), int(_MIRROR[b])))
+            if mse is not None:
                 extra["jump_mse"] = mse
                 if mse > cfg.max_jump_mse:
                     return _empty_frame(t, JUMP, pixels9, **extra)
         positions = np.where(observed[:, None], world, np.nan)
         camera_positions = np.where(observed[:, None], cam, np.nan)
         self._last_positions, self._last_valid, self._last_time = world, observed, t
+        self._last_from_depth = np.array([s == "depth" for s in sources])
         return SkeletonFrame(
             time=t, positions=positions, valid=observed.copy(), camera_positions=camera_positions,
             pixels=pixels9, reason=OK, **extra,
