@@ -17,6 +17,22 @@ entities unless the name says ``<entity>``):
 - ``*_any``: the same over "inside any active region".
 - ``min_distance_<entity>_<r>``, ``time_inside_<entity>_<r>``: per robot entity.
 - ``collision_steps``, ``collision_events``.
+- Speed-aware safety (ISO/TS 15066's speed and separation monitoring draws the line between a
+  robot that moves into a person and a person who walks into a robot that stands still; a
+  robot point counts as moving above :data:`MOVING_SPEED`): ``time_inside_moving_any`` (s):
+  samples inside any active region's safe distance while the robot point closest to the
+  person (the entity with the smallest margin ``d - d_safe`` over the active regions) moves
+  faster than :data:`MOVING_SPEED`; ``moving_contact_steps``: contact steps whose fastest
+  contacting robot body (the speed at its geom's centre) moves faster than :data:`MOVING_SPEED`;
+  ``closing_speed_max_inside`` (m/s): the largest speed at which that closest point's own motion
+  shrinks its distance to its most critical region (the person held still over the step), over
+  the samples inside; 0 when never inside or only ever receding. Without the speeds in the
+  trajectory (hand-made ones) they are NaN.
+- Forecast error (:func:`forecast_metrics`, rows with a predictor only): ``forecast_ade`` (m,
+  joint and horizon mean of the distance from the forecast to the true pose),
+  ``forecast_err_0.5s`` / ``forecast_err_1s`` / ``forecast_fde`` (m, at 0.5 s, 1 s and the
+  horizon's end), ``forecast_coverage`` (fraction of true joints within ``2 * point_sigma`` of
+  the forecast; 0 for a predictor with sigma 0), ``forecasts_scored``.
 - ``jerk_rms`` (m/s^3): RMS of the end-effector's third finite difference / dt^3.
 - ``region_changes_per_s``: changes of the most critical region (smallest ``d - d_safe`` over
   the active regions) between consecutive samples while it is *engaged* (its margin below
@@ -55,6 +71,9 @@ WAIT_SPEED = 0.02
 #: ... while farther than this from its target (m).
 WAIT_DISTANCE = 0.05
 
+#: A robot point faster than this (m/s) counts as moving (speed-aware metrics).
+MOVING_SPEED = 0.05
+
 #: A static-target episode succeeds when it ends this close to the target (m).
 SUCCESS_DISTANCE = 0.05
 
@@ -87,6 +106,11 @@ class Trajectory:
         places: ``(T,)`` places completed so far (pick-and-place), or None.
         solve_time: total QP solve time (s); step_wall: total wall time of the steps (s).
         predictor_time: total predictor time (s); predictor_calls: how many forecasts.
+        entity_speed: ``(T, E)`` speed (m/s) of each robot entity over the step, or None.
+        closing_speed: ``(T, E, 3)`` rate (m/s) at which each entity's own motion shrank its
+            distance to each region over the step (positive: approaching), or None.
+        contact_speed: ``(T,)`` speed (m/s) of the fastest robot body in contact (0 without
+            contact), or None.
     """
 
     time: np.ndarray
@@ -105,6 +129,9 @@ class Trajectory:
     step_wall: float = 0.0
     predictor_time: float = 0.0
     predictor_calls: int = 0
+    entity_speed: np.ndarray | None = None
+    closing_speed: np.ndarray | None = None
+    contact_speed: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.time = np.asarray(self.time, dtype=float)
@@ -116,6 +143,15 @@ class Trajectory:
             raise ValueError(
                 f"distance must have shape (T={t}, E={len(self.entities)}, 3); got {self.distance.shape}"
             )
+        e = len(self.entities)
+        for name, shape in (("entity_speed", (t, e)), ("closing_speed", (t, e, len(REGIONS))),
+                            ("contact_speed", (t,))):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.asarray(value, dtype=float)
+                if value.shape != shape:
+                    raise ValueError(f"{name} must have shape {shape}; got {value.shape}")
+                setattr(self, name, value)
         unknown = set(self.d_safe) - set(REGIONS)
         if unknown:
             raise ValueError(f"d_safe has unknown regions {sorted(unknown)}; regions are {REGIONS}")
@@ -172,6 +208,56 @@ def region_changes_per_s(
     return float(changes.sum() / duration)
 
 
+def speed_metrics(traj: Trajectory, col: np.ndarray) -> dict[str, float]:
+    """``time_inside_moving_any``, ``moving_contact_steps``, ``closing_speed_max_inside``."""
+    t = len(traj.time)
+    d_arr = np.array([traj.d_safe.get(r, 0.0) for r in REGIONS])
+    active = d_arr > 0
+    out = {"time_inside_moving_any": float("nan"), "closing_speed_max_inside": float("nan")}
+    if traj.entity_speed is not None and active.any() and t:
+        margin = np.where(active, traj.distance - d_arr, np.inf)  # (T, E, 3)
+        flat = margin.reshape(t, -1).argmin(axis=1)
+        k, r = np.unravel_index(flat, margin.shape[1:])  # closest entity and its critical region
+        rows = np.arange(t)
+        inside = margin[rows, k, r] < 0
+        moving = traj.entity_speed[rows, k] > MOVING_SPEED
+        out["time_inside_moving_any"] = float((inside & moving).sum() * sample_dt(traj.time))
+        if traj.closing_speed is not None:
+            closing = traj.closing_speed[rows, k, r][inside]
+            out["closing_speed_max_inside"] = float(max(0.0, closing.max())) if len(closing) else 0.0
+    elif not active.any():
+        out = {"time_inside_moving_any": 0.0, "closing_speed_max_inside": 0.0}
+    out["moving_contact_steps"] = (
+        float((col & (traj.contact_speed > MOVING_SPEED)).sum())
+        if traj.contact_speed is not None
+        else float("nan")
+    )
+    return out
+
+
+def forecast_metrics(error: np.ndarray, inside: np.ndarray, rate_hz: float) -> dict[str, float]:
+    """Forecast error columns from ``error (N, H)`` (m, joint mean per forecast and frame ahead)
+    and ``inside (N, H)`` (fraction of joints within 2 sigma); NaN without scored forecasts."""
+    n, h = error.shape
+    nan = float("nan")
+    if n == 0 or h == 0:
+        return {"forecast_ade": nan, "forecast_err_0.5s": nan, "forecast_err_1s": nan,
+                "forecast_fde": nan, "forecast_coverage": nan, "forecasts_scored": 0.0}
+
+    def at(seconds: float) -> float:
+        k = min(max(round(seconds * rate_hz) - 1, 0), h - 1)  # frame k is (k + 1) / rate ahead
+        return float(error[:, k].mean())
+
+    return {
+        "forecast_ade": float(error.mean()),
+        "forecast_err_0.5s": at(0.5),
+        "forecast_err_1s": at(1.0),
+        "forecast_fde": float(error[:, -1].mean()),
+        "forecast_coverage": float(inside.mean()),
+        "forecasts_scored": float(n),
+    }
+
+
 def compute(traj: Trajectory) -> dict[str, float | str]:
     """All per-episode metrics of ``traj`` (see the module docstring)."""
     out: dict[str, float | str] = {}
@@ -213,6 +299,7 @@ def compute(traj: Trajectory) -> dict[str, float | str]:
     )
     num["collision_steps"] = float(col.sum())
     num["collision_events"] = float(len(_runs(col)))
+    num.update(speed_metrics(traj, col))
     if traj.ee is not None:
         ee = np.asarray(traj.ee, dtype=float)
         num["jerk_rms"] = jerk_rms(ee, dt)

@@ -12,6 +12,15 @@ An experiment file holds (every field checked; an unknown or mistyped one is a c
 - ``[[axis]]``: ``name`` and ``levels``; the conditions are the product of the axes' levels,
   each level a ``label`` plus condition keys, merged in axis order.
 
+The ``people`` axis (a condition key): ``"scripted"`` (the default: the scenario's procedural
+person), ``"recorded"`` (a recorded clip in the scene: the top-level ``[recorded]`` table holds
+``clips`` and the other :class:`~hri_gym.humans.recorded.RecordedHuman` params, a condition's
+``recorded_params`` override them, e.g. the ``position`` of its scene; seed ``i`` replays clip
+``i mod n``) or ``"perceived"`` (the scripted person seen through the perception model
+calibrated on real footage, :func:`hri_gym.humans.perception.calibrated`; ``perception``
+changes it: ``noise`` (times the calibrated noise), ``latency`` (s), ``drop_rate``,
+``joint_loss_rate``, ``covered`` (``[[start, end], ...]`` s)).
+
 A condition may also pick the safety ``method`` (``"vfi"``, the default; ``"none"``,
 ``"potential_field"``, ``"separation_monitoring"``, with ``method_options``), its own ``env``,
 ``policy``, ``duration`` and ``quick_duration`` (so one experiment spans both tasks), and an RL
@@ -34,9 +43,20 @@ from hri_gym.safety.filter import ON_INFEASIBLE
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 #: Bump when a change of the runner or the metrics makes stored episodes stale.
-SUITE_VERSION = 3
+SUITE_VERSION = 4
 
-PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae")
+PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae", "zero_vel_sigma", "const_vel_sigma")
+#: Predictors that need the VAE's weights (the ``*_sigma`` ones borrow its sigma).
+VAE_PREDICTORS = ("vae", "zero_vel_sigma", "const_vel_sigma")
+PEOPLE = ("scripted", "recorded", "perceived")
+#: Keys of a condition's ``perception`` table, with their types.
+PERCEPTION_KEYS: dict[str, Any] = {
+    "noise": (int, float),
+    "latency": (int, float),
+    "drop_rate": (int, float),
+    "joint_loss_rate": (int, float),
+    "covered": list,
+}
 POLICIES = ("go_to_target", "pick_place", "agent")
 METHOD_NAMES = ("vfi", "none", "potential_field", "separation_monitoring")
 AGENTS = ("sac", "ppo")
@@ -57,6 +77,7 @@ TOP_KEYS = {
     "scenario": dict,
     "filter": dict,
     "axis": list,
+    "recorded": dict,
 }
 REQUIRED = ("title", "env", "policy", "duration", "scenario", "filter")
 SCENARIO_KEYS = {"name": str, "params": dict, "quick_params": dict}
@@ -81,6 +102,9 @@ CONDITION_KEYS: dict[str, Any] = {
     "quick_duration": (int, float),
     "agent": str,
     "trained_with": str,
+    "people": str,
+    "perception": dict,
+    "recorded_params": dict,
 }
 CONDITION_DEFAULTS: dict[str, Any] = {
     "method": "vfi",
@@ -91,6 +115,7 @@ CONDITION_DEFAULTS: dict[str, Any] = {
     "entities": ["ee"],
     "zeta": False,
     "on_infeasible": "relax",
+    "people": "scripted",
 }
 
 #: A scenario of recorded clips: ``params.clips`` lists them, seed ``i`` replays clip ``i mod n``
@@ -175,6 +200,10 @@ def _check_condition(where: str, cond: dict[str, Any]) -> None:
         raise ExperimentError(
             f"{where}: entities must be a list of names; got {cond['entities']!r}"
         )
+    if "people" in cond and cond["people"] not in PEOPLE:
+        raise ExperimentError(f"{where}: people must be one of {PEOPLE}; got {cond['people']!r}")
+    if "perception" in cond:
+        _check_perception(where, cond["perception"])
     if "scenario" in cond and cond["scenario"] != RECORDED:
         from hri_gym.humans.scripted import SCENARIOS
 
@@ -190,6 +219,29 @@ def _check_condition(where: str, cond: dict[str, Any]) -> None:
                 f"{where}: scenario {RECORDED!r} needs params.clips, a list of clip names "
                 "('buetepage/<action>/<stream>' or 'thumm/<task>/<n>'; `hri-gym data list`)"
             )
+
+
+def _check_perception(where: str, table: dict[str, Any]) -> None:
+    _check_keys(f"{where} perception", table, PERCEPTION_KEYS)
+    for key in ("noise", "latency"):
+        if key in table and not table[key] >= 0:
+            raise ExperimentError(f"{where}: perception.{key} must be >= 0; got {table[key]!r}")
+    for key in ("drop_rate", "joint_loss_rate"):
+        if key in table and not 0 <= table[key] < 1:
+            raise ExperimentError(f"{where}: perception.{key} must be a probability in [0, 1); got {table[key]!r}")
+    for item in table.get("covered", []):
+        if not (isinstance(item, list) and len(item) == 2 and all(isinstance(v, (int, float)) for v in item)
+                and item[1] > item[0]):
+            raise ExperimentError(f"{where}: perception.covered must list [start, end] pairs (s, start < end); got {item!r}")
+
+
+def _check_recorded_table(where: str, table: dict[str, Any]) -> None:
+    clips = table.get("clips")
+    if not (isinstance(clips, list) and clips and all(isinstance(c, str) and c.startswith(RECORDED_PREFIXES) for c in clips)):
+        raise ExperimentError(
+            f"{where}: [recorded] needs clips, a list of clip names "
+            "('buetepage/<action>/<stream>' or 'thumm/<task>/<n>'; `hri-gym data list`)"
+        )
 
 
 @dataclass(frozen=True)
@@ -218,6 +270,7 @@ class Experiment:
     seeds: int = DEFAULT_SEEDS
     quick_seeds: int = DEFAULT_QUICK_SEEDS
     env_options: dict[str, Any] = field(default_factory=dict)
+    recorded: dict[str, Any] = field(default_factory=dict)
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -280,6 +333,16 @@ def load_experiment(path: str | Path) -> Experiment:
     for cond in conditions:
         if cond.settings.get("policy", data["policy"]) == "agent" and "agent" not in cond.settings:
             raise ExperimentError(f"{where}: condition {cond.label!r} has policy 'agent' but no 'agent' (sac or ppo)")
+    if "recorded" in data:
+        _check_recorded_table(f"{where} [recorded]", data["recorded"])
+    for cond in conditions:
+        if cond.settings.get("people") == "recorded" and "recorded" not in data:
+            raise ExperimentError(
+                f"{where}: condition {cond.label!r} has people 'recorded' but the file has no "
+                "[recorded] table with the clips"
+            )
+        if "perception" in cond.settings and cond.settings.get("people") != "perceived":
+            raise ExperimentError(f"{where}: condition {cond.label!r} sets perception but people is not 'perceived'")
     labels = [c.label for c in conditions]
     if len(set(labels)) != len(labels):
         raise ExperimentError(f"{where}: condition labels repeat: {labels}")
@@ -299,6 +362,7 @@ def load_experiment(path: str | Path) -> Experiment:
         seeds=int(data.get("seeds", DEFAULT_SEEDS)),
         quick_seeds=int(data.get("quick_seeds", DEFAULT_QUICK_SEEDS)),
         env_options=dict(data.get("env_options", {})),
+        recorded=dict(data.get("recorded", {})),
     )
     for h in exp.headline:
         if not isinstance(h, str):
@@ -308,7 +372,7 @@ def load_experiment(path: str | Path) -> Experiment:
 
 def experiment_names(folder: Path = EXPERIMENTS_DIR) -> list[str]:
     """Names of the experiments in ``folder``, in the suite's order."""
-    order = ["prediction", "jacobians", "entities", "pick-place", "baselines"]
+    order = ["prediction", "jacobians", "entities", "pick-place", "baselines", "faults"]
     names = sorted(p.stem for p in folder.glob("*.toml"))
     return [n for n in order if n in names] + [n for n in names if n not in order]
 
@@ -350,6 +414,13 @@ def episode_specs(
         else:
             duration = s.get("duration", exp.duration)
         policy = s.get("policy", exp.policy)
+        people = s["people"]
+        if people == "recorded":
+            scenario = RECORDED
+            params = {**exp.recorded, **s.get("recorded_params", {})}
+        elif scenario == RECORDED:
+            people = "recorded"
+        perception = dict(s.get("perception", {})) if people == "perceived" else None
         for seed in seeds:
             name, human_params = scenario, params
             if scenario == RECORDED:
@@ -370,6 +441,8 @@ def episode_specs(
                 "agent_file": _agent_digest(s.get("env", exp.env), s) if policy == "agent" else None,
                 "scenario": name,
                 "scenario_params": human_params,
+                "people": people,
+                "perception": perception,
                 "duration": float(duration),
                 "predictor": s["predictor"],
                 "k_sigma": float(s["k_sigma"]),

@@ -32,6 +32,7 @@ import numpy as np
 
 from benchmarks.spec import (
     RECORDED_PREFIXES,
+    VAE_PREDICTORS,
     ExperimentError,
     episode_specs,
     experiment_names,
@@ -49,12 +50,14 @@ _VAE_CACHE: dict[str, Any] = {}
 
 
 class TimedPredictor:
-    """Wraps a predictor and adds up the wall time of its forecasts."""
+    """Wraps a predictor, adds up the wall time of its forecasts and keeps every
+    :data:`FORECAST_EVERY`-th forecast (``made_at``, mean, point sigma) to score afterwards."""
 
     def __init__(self, inner: Any) -> None:
         self.inner = inner
         self.total = 0.0
         self.calls = 0
+        self.kept: list[tuple[float, np.ndarray, np.ndarray]] = []
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.inner, name)
@@ -62,10 +65,39 @@ class TimedPredictor:
     def predict(self, *args: Any, **kwargs: Any) -> Any:
         t0 = time.perf_counter()
         try:
-            return self.inner.predict(*args, **kwargs)
+            out = self.inner.predict(*args, **kwargs)
         finally:
             self.total += time.perf_counter() - t0
             self.calls += 1
+        if (self.calls - 1) % FORECAST_EVERY == 0:
+            self.kept.append((float(out.made_at), np.array(out.mean), np.array(out.point_sigma)))
+        return out
+
+
+#: Every how many forecasts one is scored against the true future (at 30 Hz: 10 per second).
+FORECAST_EVERY = 3
+
+
+def score_forecasts(
+    kept: list[tuple[float, np.ndarray, np.ndarray]], human: Any, rate_hz: float, end: float
+) -> dict[str, np.ndarray]:
+    """The kept forecasts against the true poses: ``error (N, H)`` m, mean over joints;
+    ``inside (N, H)`` fraction of joints inside ``mean +- 2 point_sigma``. Only forecasts whose
+    horizon ends by ``end`` (s, the episode's end) count."""
+    errors, inside = [], []
+    for made_at, mean, sigma in kept:
+        times = made_at + np.arange(1, len(mean) + 1) / rate_hz
+        if times[-1] > end + 1e-9:
+            continue
+        truth = np.stack([human.positions_at(float(t)) for t in times])  # (H, 9, 3)
+        e = np.linalg.norm(mean - truth, axis=-1)  # (H, 9)
+        errors.append(e.mean(axis=1))
+        inside.append((e <= 2.0 * sigma).mean(axis=1))
+    h = len(kept[0][1]) if kept else 0
+    return {
+        "error": np.array(errors).reshape(-1, h),
+        "inside": np.array(inside).reshape(-1, h),
+    }
 
 
 def vae_available() -> tuple[bool, str]:
@@ -86,6 +118,11 @@ def _make_predictor(name: str) -> Any:
         return ZeroVelocityPredictor()
     if name == "constant_velocity":
         return ConstantVelocityPredictor()
+    if name in ("zero_vel_sigma", "const_vel_sigma"):
+        from hri_gym.humans.prediction.borrowed import BorrowedSigmaPredictor
+
+        point = ZeroVelocityPredictor() if name == "zero_vel_sigma" else ConstantVelocityPredictor()
+        return BorrowedSigmaPredictor(point, _make_predictor("vae"))
     if name == "vae":
         if "vae" not in _VAE_CACHE:
             try:
@@ -183,7 +220,7 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
 
     import hri_gym  # noqa: F401
     from baselines.methods import wrap
-    from benchmarks.episode_metrics import REGIONS, Trajectory, compute
+    from benchmarks.episode_metrics import REGIONS, Trajectory, compute, forecast_metrics
     from hri_gym.humans.scripted import ScriptedHuman
 
     if spec["scenario"].startswith(RECORDED_PREFIXES):
@@ -200,6 +237,7 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
         d_safe=d_safe,
         entities=entities,
         table_height=TABLE_HEIGHT,
+        perception=perception_model(spec.get("perception")),
         **spec["env_options"],
     )
     method = spec.get("method", "vfi")
@@ -240,6 +278,9 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
             "target_error",
             "places",
             "solve",
+            "entity_speed",
+            "closing",
+            "contact_speed",
         )
     }
     d_safe_used = dict(base.d_safe)
@@ -259,6 +300,10 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
         rows["target_error"].append(float(info.get("target_error", np.nan)))
         rows["places"].append(float(info.get("places", 0.0)))
         rows["solve"].append(float(sf["solve_time_mean"]) * int(sf["ticks"]))
+        rows["entity_speed"].append([info["entity_speed"][e] for e in entities])
+        closing = info["robot_closing_speed"]
+        rows["closing"].append([[closing[e][r] for r in REGIONS] for e in entities])
+        rows["contact_speed"].append(contact_speed(base, info.get("contacts", [])))
 
     obs, info = env.reset(seed=spec["seed"])
     policy.reset()
@@ -290,8 +335,15 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
         step_wall=step_wall,
         predictor_time=timed.total if timed else 0.0,
         predictor_calls=timed.calls if timed else 0,
+        entity_speed=np.array(rows["entity_speed"]),
+        closing_speed=np.array(rows["closing"]),
+        contact_speed=np.array(rows["contact_speed"]),
     )
     metrics = compute(traj)
+    if timed is not None and timed.kept:
+        # The forecasts against the true person (the source under any perception wrapper).
+        scored = score_forecasts(timed.kept, human, float(timed.rate_hz), float(traj.time[-1]))
+        metrics.update(forecast_metrics(scored["error"], scored["inside"], float(timed.rate_hz)))
     out: dict[str, Any] = {"metrics": metrics, "d_safe": d_safe_used}
     if spec.get("series"):
         out["series"] = {
@@ -303,6 +355,41 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
             "phases": [[str(n), float(a), float(b)] for n, a, b in phases],
         }
     return out
+
+
+def perception_model(table: dict[str, Any] | None) -> Any:
+    """The calibrated perception model with a condition's changes (None: a perfect camera)."""
+    if table is None:
+        return None
+    from hri_gym.humans.live.camera import default_camera_pose
+    from hri_gym.humans.perception import calibrated
+
+    camera = default_camera_pose(-TABLE_HEIGHT).translation
+    base = calibrated(camera_position=tuple(float(c) for c in camera))
+    model = base.scaled(float(table.get("noise", 1.0)))
+    changes: dict[str, Any] = {k: float(table[k]) for k in ("latency", "drop_rate", "joint_loss_rate") if k in table}
+    if "covered" in table:
+        changes["covered"] = tuple((float(a), float(b)) for a, b in table["covered"])
+    import dataclasses
+
+    return dataclasses.replace(model, **changes)
+
+
+def contact_speed(base: Any, contacts: list[tuple[str, str, float]]) -> float:
+    """Speed (m/s) of the fastest robot geom in ``contacts`` (at its centre; 0 without contact)."""
+    if not contacts:
+        return 0.0
+    import mujoco
+
+    res = np.zeros(6)
+    fastest = 0.0
+    for robot_geom, _, _ in contacts:
+        gid = mujoco.mj_name2id(base.model, mujoco.mjtObj.mjOBJ_GEOM, robot_geom)
+        if gid < 0:
+            continue
+        mujoco.mj_objectVelocity(base.model, base.data, mujoco.mjtObj.mjOBJ_GEOM, gid, res, 0)
+        fastest = max(fastest, float(np.linalg.norm(res[3:])))
+    return fastest
 
 
 # -- storage ------------------------------------------------------------------------------------
@@ -595,7 +682,7 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     out: Path = args.out
     need_vae = any(
-        c.settings["predictor"] == "vae" and c.settings["method"] == "vfi"
+        c.settings["predictor"] in VAE_PREDICTORS and c.settings["method"] == "vfi"
         for e in experiments
         for c in e.conditions
     )
@@ -610,7 +697,7 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         seeds = args.seeds or list(range(exp.quick_seeds if args.quick else exp.seeds))
         specs = episode_specs(exp, seeds, args.quick, series_seed=seeds[0])
         if not vae_ok:
-            specs = [s for s in specs if not (s["method"] == "vfi" and s["predictor"] == "vae")]
+            specs = [s for s in specs if not (s["method"] == "vfi" and s["predictor"] in VAE_PREDICTORS)]
         all_specs.extend(specs)
     # Recorded clips run when the data is here (`hri-gym data download`), else are skipped.
     clips = sorted({s["scenario"] for s in all_specs if s["scenario"].startswith(RECORDED_PREFIXES)})

@@ -119,6 +119,8 @@ class SafetyMetrics:
         self._t0: float | None = None
         self._t_last = 0.0
         self._dt = 0.0
+        self._prev_points: np.ndarray | None = None
+        self._prev_time: float | None = None
 
     def update(
         self, points: np.ndarray, human: np.ndarray, collision: bool, time: float | None = None
@@ -133,9 +135,15 @@ class SafetyMetrics:
 
         Returns:
             The step's ``info`` terms: ``distance``, ``distance_per_entity``, ``d_safe``,
-            ``cost``, ``cost_<region>``, ``collision``.
+            ``cost``, ``cost_<region>``, ``collision``, and the robot's own motion since the
+            previous call (0 on the first call after :meth:`reset`, or without ``time``):
+            ``entity_speed`` (entity -> m/s) and ``robot_closing_speed`` (entity -> region ->
+            m/s: how fast the entity's own motion shrank its distance to the region, the person
+            held at this step's pose, so a person walking into a still robot gives 0).
         """
-        per_entity = SkeletonObstacle(human).region_distances(points)  # (E, 3)
+        obstacle = SkeletonObstacle(human)
+        per_entity = obstacle.region_distances(points)  # (E, 3)
+        speed, closing = self._robot_motion(obstacle, points, per_entity, time)
         dist = per_entity.min(axis=0)
         unsafe = (dist < self._d_safe_arr) & (self._d_safe_arr > 0)
         cost = float(unsafe.any() or collision)
@@ -161,10 +169,31 @@ class SafetyMetrics:
             "d_safe": dict(self.d_safe),
             "cost": cost,
             "collision": bool(collision),
+            "entity_speed": {e: float(speed[k]) for k, e in enumerate(self.entities)},
+            "robot_closing_speed": {
+                e: {r: float(closing[k, i]) for i, r in enumerate(REGIONS)}
+                for k, e in enumerate(self.entities)
+            },
         }
         for i, r in enumerate(REGIONS):
             info[f"cost_{r}"] = float(unsafe[i])
         return info
+
+    def _robot_motion(
+        self, obstacle: SkeletonObstacle, points: np.ndarray, per_entity: np.ndarray, time: float | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(E,)`` entity speeds and ``(E, 3)`` robot-caused closing speeds (m/s) since the last call."""
+        pts = np.array(points, dtype=float)
+        speed = np.zeros(len(pts))
+        closing = np.zeros((len(pts), len(REGIONS)))
+        prev, t_prev = self._prev_points, self._prev_time
+        if prev is not None and t_prev is not None and time is not None and time > t_prev:
+            dt = time - t_prev
+            speed = np.linalg.norm(pts - prev, axis=1) / dt
+            # The previous robot points against this step's person: only the robot moved.
+            closing = (obstacle.region_distances(prev) - per_entity) / dt
+        self._prev_points, self._prev_time = pts, time
+        return speed, closing
 
     def summary(self) -> EpisodeSummary:
         dt = self._dt
