@@ -27,7 +27,14 @@ SPEC_COLUMNS = (
     "entities",
     "zeta",
     "duration",
+    "people",
+    "method",
+    "perception",
 )
+#: Speed-aware safety columns every table shows (benchmarks/episode_metrics.py).
+SPEED_COLUMNS = ("time_inside_moving_any", "moving_contact_steps", "closing_speed_max_inside")
+#: Forecast error columns (rows with a predictor), in their own table.
+FORECAST_COLUMNS = ("forecast_ade", "forecast_err_0.5s", "forecast_err_1s", "forecast_fde", "forecast_coverage")
 REGION_COLOURS = {"arms": "tab:blue", "torso": "tab:orange", "head": "tab:red"}
 
 
@@ -38,6 +45,13 @@ def episode_rows(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         s = r["spec"]
         row: dict[str, Any] = {k: s.get(k) for k in SPEC_COLUMNS}
         row["entities"] = "+".join(s["entities"])
+        row["people"] = s.get("people", "scripted")
+        row["method"] = s.get("method", "vfi")
+        perception = s.get("perception")
+        row["perception"] = (
+            "" if perception is None
+            else "calibrated" + "".join(f" {k}={v}" for k, v in sorted(perception.items()))
+        )
         d = r.get("d_safe") or s.get("d_safe") or {}
         row["d_safe"] = "/".join(f"{d.get(k, 0):g}" for k in REGIONS)
         row["status"] = r["status"]
@@ -191,6 +205,7 @@ def write_all(
         summary = summarize(erows, metric_cols)
         all_summary.extend(summary)
         head = [c for c in exp.headline if any(c in r for r in erows)] or metric_cols[:6]
+        head += [c for c in SPEED_COLUMNS if c not in head and any(c in r for r in erows)]
         seeds = sorted({r["seed"] for r in erows})
         text += [
             f"\n== {exp.name}: {exp.title} ({len(seeds)} seed(s)) ==",
@@ -209,6 +224,17 @@ def write_all(
             "",
             table(summary, head, markdown=True),
             "",
+        ]
+        forecast = [s for s in summary if np.isfinite(s.get("forecast_ade_mean", np.nan))]
+        if forecast:
+            md += [
+                "Forecast error of each predictor against the true future of the people it "
+                "saw (m; coverage: fraction of true joints within 2 sigma):",
+                "",
+                table(forecast, [c for c in FORECAST_COLUMNS if c in metric_cols], markdown=True),
+                "",
+            ]
+        md += [
             "Compute (wall-clock, this machine):",
             "",
             table(summary, compute_cols, markdown=True),
@@ -266,6 +292,8 @@ def make_plots(
         if r["status"] == "ok" and r["spec"]["experiment"] == exp.name and "series" in r
     ]
     paths = []
+    if exp.name == "faults":
+        paths.append(plot_faults(folder / f"{exp.name}_levels.png", exp, summary))
     if series:
         paths.append(plot_distance_grid(folder / f"{exp.name}_distance.png", exp, series))
         if exp.policy == "pick_place":
@@ -395,6 +423,38 @@ def plot_bars(path: Path, exp: Any, summary: list[dict[str, Any]], columns: Sequ
         ax.tick_params(axis="y", labelsize=7)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(f"{exp.name}: mean ± std over seeds", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_faults(path: Path, exp: Any, summary: list[dict[str, Any]]) -> Path:
+    """Safety against fault level: one panel per metric, fault levels along x (the file's
+    order), one line per method; conditions are labelled ``<fault>/<method>``."""
+    plt = _plt()
+    faults: list[str] = []
+    methods: list[str] = []
+    by: dict[tuple[str, str], dict[str, Any]] = {}
+    for s in summary:
+        fault, _, method = s["condition"].partition("/")
+        faults += [fault] if fault not in faults else []
+        methods += [method] if method not in methods else []
+        by[(fault, method)] = s
+    cols = ["time_inside_any", "time_inside_moving_any", "closing_speed_max_inside", "stop_fraction"]
+    fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 4.2), dpi=100, squeeze=False)
+    x = np.arange(len(faults))
+    for ax, c in zip(axes.flat, cols, strict=True):
+        for m in methods:
+            mean = np.array([by.get((f, m), {}).get(f"{c}_mean", np.nan) for f in faults], dtype=float)
+            std = np.array([by.get((f, m), {}).get(f"{c}_std", np.nan) for f in faults], dtype=float)
+            ax.errorbar(x, mean, yerr=np.nan_to_num(std), marker="o", ms=3, lw=1, capsize=2, label=m)
+        ax.set_xticks(x)
+        ax.set_xticklabels(faults, rotation=60, ha="right", fontsize=7)
+        ax.set_title(c, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(f"{exp.name}: safety against fault level (mean ± std over seeds)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -236,6 +236,13 @@ def _check_perception(where: str, table: dict[str, Any]) -> None:
 
 
 def _check_recorded_table(where: str, table: dict[str, Any]) -> None:
+    import inspect
+
+    from hri_gym.humans.recorded import RecordedHuman
+
+    params = inspect.signature(RecordedHuman.__init__).parameters
+    allowed: dict[str, Any] = {"clips": list, **{k: object for k in params if k not in ("self", "clip", "data_dir", "floor_z")}}
+    _check_keys(where, table, allowed)
     clips = table.get("clips")
     if not (isinstance(clips, list) and clips and all(isinstance(c, str) and c.startswith(RECORDED_PREFIXES) for c in clips)):
         raise ExperimentError(
@@ -335,6 +342,10 @@ def load_experiment(path: str | Path) -> Experiment:
             raise ExperimentError(f"{where}: condition {cond.label!r} has policy 'agent' but no 'agent' (sac or ppo)")
     if "recorded" in data:
         _check_recorded_table(f"{where} [recorded]", data["recorded"])
+    for cond in conditions:
+        if "recorded_params" in cond.settings:
+            _check_recorded_table(f"{where} condition {cond.label!r} recorded_params",
+                                  {"clips": ["buetepage/"], **cond.settings["recorded_params"]})
     for cond in conditions:
         if cond.settings.get("people") == "recorded" and "recorded" not in data:
             raise ExperimentError(

@@ -46,7 +46,7 @@ levels = [
 
 def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None:
     exp = resolve("baselines")
-    assert len(exp.conditions) == 33  # 3 tasks x (5 scripted + 2 agents x 3 regimes)
+    assert len(exp.conditions) == 66  # 2 tasks x (5 scripted + 2 agents x 3 regimes) x 3 people
     specs = episode_specs(exp, [0], quick=False, series_seed=0)
     envs = {s["env"] for s in specs}
     assert envs == {"hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"}
@@ -58,14 +58,18 @@ def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None
         for a in ("sac", "ppo")
         for trained, method in (("none", "none"), ("vfi", "vfi"), ("none", "vfi"))
     }
-    recorded = [s for s in episode_specs(exp, [0, 1, 5], quick=False, series_seed=0) if s["condition"].startswith("static_recorded/")]
+    recorded = [
+        s for s in episode_specs(exp, [0, 1, 12], quick=False, series_seed=0)
+        if s["condition"].startswith("static/") and s["condition"].endswith("/recorded")
+    ]
     assert [s["scenario"] for s in recorded[:3]] == [
-        "buetepage/shaking/pair_1_rec_0_user_1", "buetepage/waving/pair_1_rec_0_user_1", "buetepage/waving/pair_1_rec_0_user_1",
-    ]  # seed i plays clip i mod 4
+        "buetepage/shaking/pair_1_rec_0_user_1", "thumm/CollaborativeHammering/8", "buetepage/waving/pair_1_rec_0_user_1",
+    ]  # seed i plays clip i mod 10
     assert recorded[0]["scenario_params"] == {"position": [1.2, 0.0]}
     pick = [s for s in specs if s["env"] == "hri_gym/PickPlace-v0"]
     assert {s["policy"] for s in pick} == {"pick_place", "agent"}
-    assert {s["scenario"] for s in pick} == {"beside_path"}
+    assert {s["scenario"] for s in pick if s["people"] != "recorded"} == {"beside_path"}
+    assert {tuple(s["scenario_params"]["position"]) for s in pick if s["people"] == "recorded"} == {(1.0, 0.0)}
     assert {s["duration"] for s in pick} == {20.0}
 
 
