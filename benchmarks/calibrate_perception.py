@@ -16,8 +16,10 @@ What it measures, and where each number of ``hri_gym/data/perception.json`` come
   time series of MediaPipe's metric "world" landmarks; its jitter is the residual from a
   centred quadratic fit over :data:`WINDOW` frames (a person's motion is smooth at that scale),
   divided by ``sqrt(1 - h)``, ``h`` the fit's leverage at the centre, so white noise of std
-  sigma gives sigma back. ``noise_std`` is the RMS over joints and axes; ``anchor_pixel_std``
-  the same for the left shoulder's pixel position (it places the skeleton laterally).
+  sigma gives sigma back. ``noise_std`` is the RMS over joints and axes; ``anchor_std`` the
+  same for the left shoulder's pixel position (the anchor: it places the skeleton laterally),
+  turned into metres at the person by the frame's shoulder width in metres (world landmarks)
+  over its width in pixels.
   ``drop_rate`` is the fraction of frames without a detection, ``joint_loss_rate`` the fraction
   of joints not observed (:meth:`SkeletonBuilder.observed`) in frames with one.
 - **Depth noise**: Intel's published depth RMS error model for the D4xx stereo cameras
@@ -29,9 +31,17 @@ What it measures, and where each number of ``hri_gym/data/perception.json`` come
 - **Latency, capture to skeleton**: the median wall time of the detection stage per frame here,
   plus one frame of the 30 Hz camera (the frame is read out after its exposure), rounded.
 
-The measured values (this script on 2026-12-17, ``--frames 150``, 300 frames on a loaded
-2-core machine) are in ``hri_gym/data/perception.json`` and in
-:data:`hri_gym.humans.perception.CALIBRATION_NOTE`; rerunning rewrites that file.
+The values in ``hri_gym/data/perception.json`` (this script on 2026-12-17, 400 frames, on the
+shared 2-core machine while other jobs ran; rerunning rewrites the file):
+
+- ``noise_std`` 0.0331 m (per axis x/y/z 0.039 / 0.033 / 0.025 m; per joint, torso to hands:
+  0.003, 0.006, 0.024 (head), 0.015, 0.014 (shoulders), 0.036, 0.033 (elbows), 0.058, 0.056 m
+  (hands), over 346 frames with every joint observed);
+- ``anchor_std`` 0.0165 m; ``joint_loss_rate`` 0.0083; ``drop_rate`` 0 (every frame had a
+  detection: one person, well lit, in view);
+- ``depth_rms_1m`` 0.0041 m;
+- ``latency`` 0.101 s (detection median 67.6 ms, 95th percentile 171 ms, plus 33 ms; it depends
+  on the machine and its load: 54.6 ms median in an earlier run here).
 """
 
 from __future__ import annotations
@@ -104,7 +114,11 @@ def measure_video(path: str, frames: int) -> dict[str, Any]:
     width, height = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
     builder = SkeletonBuilder(Intrinsics.from_fov(width, height, 60.0))
     detector = MediaPipePose()
-    world, pixels, observed, detected, times = [], [], [], [], []
+    world: list[np.ndarray] = []
+    pixels: list[np.ndarray] = []
+    observed: list[np.ndarray] = []
+    detected: list[bool] = []
+    times: list[float] = []
     while len(detected) < frames:
         ok, bgr = cap.read()
         if not ok:
@@ -136,7 +150,7 @@ def measure_video(path: str, frames: int) -> dict[str, Any]:
 
 def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """The calibration from the per-video measurements."""
-    from hri_gym.humans.skeleton import L_SHOULDER
+    from hri_gym.humans.skeleton import L_SHOULDER, R_SHOULDER
 
     res_world, res_px = [], []
     for r in runs:
@@ -147,7 +161,12 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
         for run in splits:
             if len(run) >= WINDOW + 2:
                 res_world.append(jitter(r["world"][run]))  # (n, 9, 3)
-                res_px.append(jitter(r["pixels"][run][:, L_SHOULDER]))
+                px, w = r["pixels"][run], r["world"][run]
+                m_per_px = np.linalg.norm(w[:, L_SHOULDER] - w[:, R_SHOULDER], axis=1) / np.linalg.norm(
+                    px[:, L_SHOULDER] - px[:, R_SHOULDER], axis=1
+                )
+                c = (WINDOW - 1) // 2
+                res_px.append(jitter(px[:, L_SHOULDER]) * m_per_px[c : len(run) - c, None])
     if not res_world:
         raise SystemExit("no run of frames with every joint observed: nothing to measure jitter on")
     rw, rp = np.concatenate(res_world), np.concatenate(res_px)
@@ -159,17 +178,17 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "noise_std": round(float(np.sqrt(np.mean(rw**2))), 5),
         "noise_std_per_joint": [round(float(v), 5) for v in per_joint],
-        "anchor_pixel_std": round(float(np.sqrt(np.mean(rp**2))), 3),
+        "anchor_std": round(float(np.sqrt(np.mean(rp**2))), 5),
         "joint_loss_rate": round(float(1.0 - observed.mean()), 4) if len(observed) else 0.0,
         "drop_rate": round(float(1.0 - detected.mean()), 4),
         "depth_rms_1m": round(SUBPIXEL / (DEPTH_FOCAL_PX * BASELINE_M), 6),
-        "focal_px": DEPTH_FOCAL_PX,
         "latency": round(latency, 3),
         "measured": {
             "frames": len(detected),
             "videos": [os.path.basename(v) for v in VIDEOS],
             "video_size": list(runs[0]["size"]),
             "jitter_frames": len(rw),
+            "noise_std_per_axis": [round(float(v), 5) for v in np.sqrt(np.mean(rw**2, axis=(0, 1)))],
             "detect_ms_median": round(1e3 * float(np.median(detect_s)), 1),
             "detect_ms_p95": round(1e3 * float(np.percentile(detect_s, 95)), 1),
             "method": "benchmarks/calibrate_perception.py (MediaPipePose on the 60 fps pose2sim "

@@ -50,7 +50,7 @@ def episode_rows(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         perception = s.get("perception")
         row["perception"] = (
             "" if perception is None
-            else "calibrated" + "".join(f" {k}={v}" for k, v in sorted(perception.items()))
+            else "calibrated" + "".join(f" {k}={v}" for k, v in sorted(perception.items()) if k != "calibration")
         )
         d = r.get("d_safe") or s.get("d_safe") or {}
         row["d_safe"] = "/".join(f"{d.get(k, 0):g}" for k in REGIONS)

@@ -432,6 +432,9 @@ def episode_specs(
         elif scenario == RECORDED:
             people = "recorded"
         perception = dict(s.get("perception", {})) if people == "perceived" else None
+        if perception is not None:
+            # A new calibration is a new episode, not a stored result.
+            perception["calibration"] = _calibration_digest()
         for seed in seeds:
             name, human_params = scenario, params
             if scenario == RECORDED:
@@ -472,6 +475,16 @@ def episode_specs(
             spec["key"] = spec_key(spec)
             specs.append(spec)
     return specs
+
+
+def _calibration_digest() -> str:
+    """SHA-256 (first 12 hex digits) of the perception calibration file."""
+    from importlib import resources
+
+    from hri_gym.humans.perception import CALIBRATION_FILE
+
+    data = resources.files("hri_gym").joinpath(CALIBRATION_FILE).read_bytes()
+    return hashlib.sha256(data).hexdigest()[:12]
 
 
 def _agent_digest(env_id: str, settings: dict[str, Any]) -> str | None:

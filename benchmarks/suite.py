@@ -368,6 +368,7 @@ def perception_model(table: dict[str, Any] | None) -> Any:
     base = calibrated(camera_position=tuple(float(c) for c in camera))
     model = base.scaled(float(table.get("noise", 1.0)))
     changes: dict[str, Any] = {k: float(table[k]) for k in ("latency", "drop_rate", "joint_loss_rate") if k in table}
+    # table["calibration"] (the file's digest) only keys the stored episodes.
     if "covered" in table:
         changes["covered"] = tuple((float(a), float(b)) for a, b in table["covered"])
     import dataclasses

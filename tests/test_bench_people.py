@@ -139,7 +139,7 @@ def test_noise_model_reproduces_its_measured_statistics() -> None:
     cal = calibration()
     # Landmark jitter and lost joints alone (depth and pixel terms off), on a walking person:
     # the calibration's own estimator finds the calibrated noise again.
-    model = calibrated(depth_rms_1m=0.0, anchor_pixel_std=0.0, latency=0.0)
+    model = calibrated(depth_rms_1m=0.0, anchor_std=0.0, latency=0.0)
     poses = walking_person(2.5, 1.0, 60.0)
     pos, valid, _ = _observe_stream(model, poses)
     full = valid.all(axis=1)
@@ -160,7 +160,7 @@ def test_depth_noise_grows_with_distance_squared_along_the_ray() -> None:
         pos, _, _ = _observe_stream(model, poses)
         torso_x = pos[:, 0, 0] - z  # the camera looks along +x at torso height
         assert np.std(torso_x) == pytest.approx(0.004 * z**2, rel=0.08)
-        assert np.std(pos[:, 0, 1]) < 1e-9  # no lateral term without anchor_pixel_std
+        assert np.std(pos[:, 0, 1]) < 1e-9  # no lateral term without anchor_std
 
 
 def test_latency_delivers_the_frame_captured_that_long_ago() -> None:
@@ -247,7 +247,9 @@ def test_people_axis_expands_to_recorded_clips_and_perception(tmp_path: Path) ->
     assert specs[("recorded", 0)]["scenario"] == "buetepage/waving/pair_1_rec_0_user_1"
     assert specs[("recorded", 1)]["scenario"] == "thumm/ObjectInspection/7"
     assert specs[("recorded", 1)]["scenario_params"] == {"position": [1.2, 0.0]}
-    assert specs[("perceived", 0)]["perception"] == {"noise": 2.0, "latency": 0.066}
+    perception = dict(specs[("perceived", 0)]["perception"])
+    assert len(perception.pop("calibration")) == 12  # the calibration file's digest
+    assert perception == {"noise": 2.0, "latency": 0.066}
     assert specs[("scripted", 0)]["perception"] is None
     assert {s["people"] for s in specs.values()} == {"scripted", "recorded", "perceived"}
     model = suite.perception_model(specs[("perceived", 0)]["perception"])

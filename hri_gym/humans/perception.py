@@ -39,9 +39,8 @@ class PerceptionModel:
             square of the distance (Intel's D4xx model, ``RMS(Z) = depth_rms_1m * Z^2``). Each
             frame the whole skeleton moves by one draw along the ray from ``camera_position`` to
             the torso (the live pipeline places the skeleton by one anchor's depth).
-        anchor_pixel_std: std (pixels) of the anchor joint's image position: a lateral shift of
-            the whole skeleton of ``anchor_pixel_std * Z / focal_px`` (m) per axis across the ray.
-        focal_px: the depth camera's focal length (pixels).
+        anchor_std: std (m) per axis across the ray of the whole skeleton's lateral shift (the
+            anchor joint's image jitter, in metres at the person).
         camera_position: ``(3,)`` world position (m) of the camera for the two terms above.
     """
 
@@ -51,18 +50,15 @@ class PerceptionModel:
     covered: tuple[tuple[float, float], ...] = ()
     latency: float = 0.0
     depth_rms_1m: float = 0.0
-    anchor_pixel_std: float = 0.0
-    focal_px: float = 390.4
+    anchor_std: float = 0.0
     camera_position: tuple[float, float, float] = (0.0, 0.0, 0.5)
 
     def __post_init__(self) -> None:
         for name, unit in (("noise_std", "metres"), ("latency", "seconds"), ("depth_rms_1m", "metres"),
-                           ("anchor_pixel_std", "pixels")):
+                           ("anchor_std", "metres")):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0 ({unit}); got {value!r}")
-        if not (math.isfinite(self.focal_px) and self.focal_px > 0):
-            raise ValueError(f"focal_px must be a positive number of pixels; got {self.focal_px!r}")
         cam = tuple(float(c) for c in self.camera_position)
         if len(cam) != 3 or not all(math.isfinite(c) for c in cam):
             raise ValueError(f"camera_position must be 3 finite coordinates (m); got {self.camera_position!r}")
@@ -85,25 +81,24 @@ class PerceptionModel:
         return any(start <= t < end for start, end in self.covered)
 
     def scaled(self, noise: float = 1.0) -> PerceptionModel:
-        """This model with every noise term (landmark, depth, anchor pixel) times ``noise``."""
+        """This model with every noise term (landmark, depth, anchor) times ``noise``."""
         if not (math.isfinite(noise) and noise >= 0):
             raise ValueError(f"noise scale must be a finite number >= 0; got {noise!r}")
         return dataclasses.replace(
             self, noise_std=self.noise_std * noise, depth_rms_1m=self.depth_rms_1m * noise,
-            anchor_pixel_std=self.anchor_pixel_std * noise,
+            anchor_std=self.anchor_std * noise,
         )
 
     def offset_std(self, distance: float) -> tuple[float, float]:
         """``(along, across)``: std (m) of the whole-skeleton shift along the camera ray and per
         axis across it, for a person ``distance`` m from the camera."""
-        return self.depth_rms_1m * distance**2, self.anchor_pixel_std * distance / self.focal_px
+        return self.depth_rms_1m * distance**2, self.anchor_std
 
 
 #: The calibration file (written by ``python -m benchmarks.calibrate_perception``).
 CALIBRATION_FILE = "data/perception.json"
 #: Fields of the file that are :class:`PerceptionModel` fields.
-_MODEL_FIELDS = ("noise_std", "joint_loss_rate", "drop_rate", "latency", "depth_rms_1m",
-                 "anchor_pixel_std", "focal_px")
+_MODEL_FIELDS = ("noise_std", "joint_loss_rate", "drop_rate", "latency", "depth_rms_1m", "anchor_std")
 
 
 @lru_cache(maxsize=1)
@@ -123,7 +118,7 @@ def calibrated(camera_position: Sequence[float] = (0.0, 0.0, 0.5), **overrides: 
     ``camera_position`` (default: 1.3 m above a floor 0.8 m below the robot base, the envs'
     table, at the base's xy: the live pipeline's default pose), with ``overrides`` of any field."""
     cal = calibration()
-    fields = {k: float(cal[k]) for k in _MODEL_FIELDS}
+    fields: dict[str, Any] = {k: float(cal[k]) for k in _MODEL_FIELDS}
     fields["camera_position"] = tuple(float(c) for c in camera_position)
     fields.update(overrides)
     return PerceptionModel(**fields)
@@ -177,7 +172,7 @@ class PerceivedHuman(HumanSource):
     def _offset(self, frame: HumanPose, rng: np.random.Generator) -> np.ndarray:
         """``(3,)`` the frame's whole-skeleton shift from depth and anchor-pixel noise (m)."""
         m = self.model
-        if m.depth_rms_1m == 0 and m.anchor_pixel_std == 0:
+        if m.depth_rms_1m == 0 and m.anchor_std == 0:
             return np.zeros(3)
         seen = frame.positions[frame.valid]
         if not len(seen):
