@@ -317,3 +317,30 @@ def test_shipped_experiments_have_the_people_axis_and_the_controls() -> None:
     methods = {(c.settings["method"], c.settings["predictor"]) for c in faults.conditions}
     assert methods == {("vfi", "vae"), ("vfi", "constant_velocity"), ("potential_field", "none"),
                        ("separation_monitoring", "none"), ("none", "none")}
+
+
+def test_full_run_estimate_uses_each_cost_class_ratio(tmp_path: Path) -> None:
+    import json
+
+    from benchmarks.estimate import cost_class, estimate
+
+    (tmp_path / "episodes").mkdir()
+    cheap = {"method": "vfi", "predictor": "none", "policy": "go_to_target", "people": "scripted", "duration": 10.0}
+    costly = {**cheap, "predictor": "vae"}
+    for i, (spec, wall) in enumerate(((cheap, 5.0), (costly, 20.0))):
+        (tmp_path / "episodes" / f"e{i}.json").write_text(json.dumps({"status": "ok", "spec": spec, "wall_s": wall}))
+    assert cost_class(costly) != cost_class(cheap)
+    [row] = estimate(tmp_path, ["jacobians"], workers=2, scale=1.0)
+    exp = resolve("jacobians")
+    specs = episode_specs(exp, list(range(exp.seeds)), quick=False, series_seed=0)
+    # VAE rows cost 2.0 worker-s per simulated s, constant velocity 0.5 (the cheap class);
+    # perceived people are a class not seen: the overall median, 1.25.
+
+    def ratio(s: dict) -> float:
+        if s["people"] == "perceived":
+            return 1.25
+        return 2.0 if s["predictor"] == "vae" else 0.5
+
+    want = sum(s["duration"] * ratio(s) for s in specs)
+    assert row["worker_s"] == pytest.approx(want)
+    assert row["wall_s"] == pytest.approx(want / 2)
