@@ -150,6 +150,18 @@ def table(summary: list[dict[str, Any]], columns: Sequence[str], markdown: bool)
     return "\n".join(lines)
 
 
+def stop_reasons_by_condition(rows: Sequence[dict[str, Any]]) -> dict[str, str]:
+    """Condition -> ``"reason:steps; ..."`` summed over its episodes (conditions without stops
+    left out), from the rows' ``stop_reasons`` (``"reason:steps;..."``)."""
+    out: dict[str, dict[str, int]] = {}
+    for r in rows:
+        for item in filter(None, str(r.get("stop_reasons") or "").split(";")):
+            reason, _, steps = item.rpartition(":")
+            counts = out.setdefault(r["condition"], {})
+            counts[reason] = counts.get(reason, 0) + int(steps)
+    return {c: "; ".join(f"{k}:{v}" for k, v in sorted(n.items())) for c, n in out.items()}
+
+
 def _durations(rows: Sequence[dict[str, Any]]) -> str:
     found = sorted({float(r["duration"]) for r in rows})
     if len(found) == 1:
@@ -240,9 +252,10 @@ def write_all(
             table(summary, compute_cols, markdown=True),
             "",
         ]
-        reasons = sorted({r.get("stop_reasons", "") for r in erows if r.get("stop_reasons")})
+        reasons = stop_reasons_by_condition(erows)
         if reasons:
-            md += ["Stop reasons seen (steps): " + "; ".join(reasons), ""]
+            md += ["Stop reasons (policy steps with the reason, summed over seeds):", ""]
+            md += [f"- {cond}: {text}" for cond, text in reasons.items()] + [""]
         failed = [r for r in erows if r["status"] != "ok"]
         if failed:
             md += (

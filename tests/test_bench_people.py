@@ -344,3 +344,14 @@ def test_full_run_estimate_uses_each_cost_class_ratio(tmp_path: Path) -> None:
     want = sum(s["duration"] * ratio(s) for s in specs)
     assert row["worker_s"] == pytest.approx(want)
     assert row["wall_s"] == pytest.approx(want / 2)
+
+
+def test_stop_reasons_are_summed_per_condition() -> None:
+    from benchmarks.report import stop_reasons_by_condition
+
+    rows = [
+        {"condition": "a", "stop_reasons": "human_stale:3;camera_covered:2"},
+        {"condition": "a", "stop_reasons": "human_stale:4"},
+        {"condition": "b", "stop_reasons": ""},
+    ]
+    assert stop_reasons_by_condition(rows) == {"a": "camera_covered:2; human_stale:7"}
