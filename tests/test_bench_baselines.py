@@ -70,7 +70,7 @@ def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None
     assert {s["policy"] for s in pick} == {"pick_place", "agent"}
     assert {s["scenario"] for s in pick if s["people"] != "recorded"} == {"beside_path"}
     assert {tuple(s["scenario_params"]["position"]) for s in pick if s["people"] == "recorded"} == {(1.0, 0.0)}
-    assert {s["duration"] for s in pick} == {20.0}
+    assert {s["duration"] for s in pick} == {10.0}  # cut for the 30-min budget (issue 13)
 
 
 @pytest.mark.parametrize(
