@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 
+from hri_gym.safety.tick import ControlTick
 from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.humans.scripted import ScriptedHuman
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety import FilterConfig, VFIFilter
-from hri_gym.safety.tick import ControlTick
 
 
 def run(
