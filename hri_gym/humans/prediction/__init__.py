@@ -2,9 +2,13 @@
 
 A predictor takes the last ``history_length`` (50) camera frames at 30 Hz and forecasts the next
 ``horizon`` (50) poses with a per-point sigma (:class:`Prediction`); see :class:`Predictor`.
-The baselines (:class:`ZeroVelocityPredictor`, :class:`ConstantVelocityPredictor`) need numpy
-only; the thesis's VAE pair (:class:`VAEPredictor`, ``VAEPredictor.pretrained()``) needs torch
-(the ``predict`` extra) and is imported on first use.
+The default, :func:`pretrained`, is the motion MLP (:class:`MotionMLPPredictor`: a small network
+correcting a damped constant velocity, numpy only at run time), chosen on held-out tasks and
+pairs (:mod:`~hri_gym.humans.prediction.generalisation`). The baselines
+(:class:`ZeroVelocityPredictor`, :class:`ConstantVelocityPredictor`,
+:class:`DampedVelocityPredictor`) need numpy only; the thesis's VAE pair (:class:`VAEPredictor`,
+``VAEPredictor.pretrained()``), kept as the reference, needs torch (the ``predict`` extra) and is
+imported on first use.
 """
 
 from typing import Any
@@ -20,19 +24,34 @@ from hri_gym.humans.prediction.base import (
     prepare_history,
 )
 from hri_gym.humans.prediction.baselines import ConstantVelocityPredictor, ZeroVelocityPredictor
+from hri_gym.humans.prediction.damped import DampedVelocityPredictor
+from hri_gym.humans.prediction.mlp_predictor import MotionMLPPredictor, MotionPrediction
 
 __all__ = [
     "DEFAULT_HISTORY_LENGTH",
     "DEFAULT_HORIZON",
     "DEFAULT_RATE_HZ",
     "ConstantVelocityPredictor",
+    "DampedVelocityPredictor",
+    "MotionMLPPredictor",
+    "MotionPrediction",
     "PoseHistory",
     "Prediction",
     "Predictor",
     "PreparedHistory",
     "ZeroVelocityPredictor",
     "prepare_history",
+    "pretrained",
 ]
+
+
+def pretrained(**options: Any) -> MotionMLPPredictor:
+    """The default predictor: the shipped motion MLP (``hri_gym/data/motion_mlp``, numpy only).
+
+    ``options`` go to :class:`MotionMLPPredictor` (``fade_alpha``, ``max_stale_frames``, ...).
+    The thesis's VAE pair stays available as ``VAEPredictor.pretrained()``.
+    """
+    return MotionMLPPredictor.pretrained(**options)
 
 # Names whose modules import torch: loaded lazily on attribute access, so `import hri_gym` (and
 # `from hri_gym.humans.prediction import *`, which leaves them out) works without it.
