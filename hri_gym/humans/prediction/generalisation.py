@@ -4,7 +4,8 @@
 fold's held-out Thumm task and Bütepage pair (:mod:`~hri_gym.humans.prediction.folds`; folds
 0-7 for Thumm, 0-4 for Bütepage, so every task and pair is scored once), the fold's motion MLP
 next to zero velocity, constant velocity (:class:`ConstantVelocityPredictor`) and a damped
-constant velocity whose time constant is fitted on the fold's training windows, and optionally
+constant velocity whose time constant is fitted on the fold's training windows (the
+``damped_tau_frames`` of each fold's row), and optionally
 the shipped VAE pair (``--vae``; it was trained on every task, so its figures here are *not*
 held out). ``--on val`` scores the folds' validation groups instead (for development; the test
 groups are then never read). Figures: mean per-joint error (mm, world frame) at 0.2, 0.5, 1.0
@@ -44,7 +45,7 @@ def baseline_forecasts(history: np.ndarray, valid: np.ndarray, tau: float) -> di
     return {
         "zero velocity": np.repeat(last[:, None], 50, axis=1),
         "constant velocity": np.stack([cv.predict(h, m).mean for h, m in zip(history, valid, strict=True)]),
-        f"damped velocity (tau {tau:g})": last[:, None] + damped_gain(50, tau)[None, :, None, None] * v[:, None],
+        "damped velocity": last[:, None] + damped_gain(50, tau)[None, :, None, None] * v[:, None],
     }
 
 
@@ -61,11 +62,11 @@ class Tally:
 
     def add(self, ds: str, truth: np.ndarray, observed: np.ndarray, last: np.ndarray,
             means: dict[str, np.ndarray], sigmas: dict[str, np.ndarray], fallbacks: dict[str, np.ndarray],
-            fold: int) -> None:
+            fold: int, tau: float) -> None:
         w = observed.astype(float)
         cnt = w.sum(axis=(0, 2))
         self.n[ds] = self.n.get(ds, 0) + cnt
-        row: dict[str, Any] = {"fold": fold, "windows": len(truth)}
+        row: dict[str, Any] = {"fold": fold, "windows": len(truth), "damped_tau_frames": tau}
         for name, m in means.items():
             e = (np.linalg.norm(m - truth, axis=-1) * w).sum(axis=(0, 2))
             self.err[(ds, name)] = self.err.get((ds, name), 0) + e
@@ -127,7 +128,7 @@ def score_fold(k: int, recs: list[Any], model: MotionMLPPredictor | None, tally:
             fv = vae.forecast_batch(hist, hv)
             means["VAE (saw these tasks)"], sigmas["VAE (saw these tasks)"] = fv.mean, fv.sigma
             fallbacks["VAE (saw these tasks)"] = ~fv.ok
-        tally.add(ds, w["future"], w["observed"], hist[:, -1], means, sigmas, fallbacks, k)
+        tally.add(ds, w["future"], w["observed"], hist[:, -1], means, sigmas, fallbacks, k, tau)
 
 
 def format_table(summary: dict[str, Any]) -> str:
@@ -153,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--vae", action="store_true", help="also score the shipped VAE pair (needs torch; not held out)")
     p.add_argument("--data", default=None, help="data root (default: $HRI_GYM_DATA)")
     p.add_argument("--json", default=None, help="write the figures to this file")
+    p.add_argument("--record", default=None, help="also store the figures under 'generalisation' in this record JSON")
     a = p.parse_args(argv)
     try:
         recs = load_split(a.data, test=(), val=())["train"]
@@ -171,9 +173,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fold {k} scored", file=sys.stderr, flush=True)
     summary = tally.summary()
     print(format_table(summary))
+    figures = {"command": " ".join(["python -m hri_gym.humans.prediction.generalisation", *(argv or sys.argv[1:])]),
+               "on": a.on, "folds": a.folds, "stride": a.stride, "models": a.models,
+               "fold_groups": {k: fl.fold_groups(k) for k in range(fl.N_FOLDS)}, "summary": summary}
     if a.json:
-        Path(a.json).write_text(json.dumps({"on": a.on, "folds": a.folds, "stride": a.stride, "models": a.models,
-                                            "summary": summary}, indent=1), encoding="utf-8")
+        Path(a.json).write_text(json.dumps(figures, indent=1), encoding="utf-8")
+    if a.record:
+        rec = json.loads(Path(a.record).read_text(encoding="utf-8"))
+        rec["generalisation"] = figures
+        Path(a.record).write_text(json.dumps(rec, indent=1), encoding="utf-8")
     return 0
 
 

@@ -7,9 +7,10 @@ the person's facing direction from the shoulder line, about world z). The networ
   frames (raw) and over the whole 50-frame history (its first :data:`HISTORY_DCT` DCT
   coefficients, as in "Back to MLP", siMLPe), and the last pose relative to the torso;
 
-and returns, for each of the 27 coordinates, :data:`MEAN_DCT` DCT coefficients of a *correction*
-to the damped constant velocity prior (:mod:`~hri_gym.humans.prediction.damped`) over the 50
-forecast frames, and :data:`SIGMA_DCT` DCT coefficients of the log of its per-axis sigma. The
+and returns, for each of the 27 coordinates, :data:`MEAN_DCT` DCT coefficients of the joint's
+displacement from its last position over the 50 forecast frames (with ``tau_frames > 0``: of a
+*correction* to the damped constant velocity prior, :mod:`~hri_gym.humans.prediction.damped`),
+and :data:`SIGMA_DCT` DCT coefficients of the log of its per-axis sigma. The
 training code (:mod:`~hri_gym.humans.prediction.mlp_train`) builds the same function in torch;
 a test checks the two agree to 1e-5.
 """
@@ -185,7 +186,7 @@ class MLPWeights:
         arrays["header"] = np.frombuffer(json.dumps(head).encode("utf-8"), dtype=np.uint8)
         for k, v in (extra or {}).items():
             arrays[f"extra_{k}"] = np.asarray(v, np.float32)
-        np.savez_compressed(target, **arrays)  # type: ignore[arg-type]
+        np.savez_compressed(target, **arrays)
 
     @classmethod
     def load(cls, source: str | os.PathLike[str] | IO[bytes] | bytes) -> tuple[MLPWeights, dict[str, np.ndarray]]:

@@ -1,8 +1,9 @@
-"""`MotionMLPPredictor`: a small MLP correcting a damped constant velocity, in plain numpy.
+"""`MotionMLPPredictor`: a small MLP over DCT coefficients of the motion (siMLPe-like), in plain numpy.
 
 One update: check and fill the history (:func:`prepare_history`), estimate the heading from the
-shoulders, describe the window in its body frame, run the network (:mod:`mlp_net`), add its
-correction to the damped constant velocity prior, rotate back to the world frame, subtract the
+shoulders, describe the window in its body frame, run the network (:mod:`mlp_net`), decode its
+displacement (plus the damped constant velocity prior, for weights trained with one), rotate
+back to the world frame, subtract the
 faded offset (thesis eq. 4.9-4.10, so frame 1 starts at the last observed pose) and scale the
 network's own per-axis sigma by a per-joint, per-frame factor calibrated on validation
 recordings (:class:`MLPCalibration`), so that the 3-D 95 % region holds 95 % of true positions.

@@ -4,11 +4,13 @@
 fold ``K``'s test and validation groups (:mod:`~hri_gym.humans.prediction.folds`), stops early
 and calibrates the sigma on the validation groups, and never reads the test groups;
 ``--ship`` trains the shipped model (validation :data:`~folds.SHIP_VAL`, no test). Steps:
-windows of 50 + 50 frames (plus time-scaled copies of the training recordings, 0.8-1.25x),
-the damped prior's time constant fitted on the training windows, Adam on the mean per-joint
-error plus a Gaussian likelihood of the sigma head (on the detached error), random left-right
-mirroring and rotation about z of each batch, the best epoch on validation kept; then the
-calibration; the folder gets ``motion_mlp.npz`` (float32) and ``motion_mlp_record.json``.
+windows of 50 + 50 frames of both data sets (plus time-scaled copies of the training
+recordings, 0.8-1.25x), AdamW on the mean per-joint error plus a Gaussian likelihood of the
+sigma head (on the detached error), dropout, random left-right mirroring and rotation about z
+of each batch, the best epoch on validation kept; then the calibration; the folder gets
+``motion_mlp.npz`` (float32) and ``motion_mlp_record.json``. With ``--prior`` the network learns
+a correction to a damped constant velocity whose time constant is fitted on the training
+windows (a candidate that did worse on the validation groups: see the shipped record).
 
 Needs torch (the ``predict`` extra); the trained model runs without it.
 """
@@ -70,10 +72,11 @@ class MLPTrainOptions:
     hidden: int = 256
     depth: int = 2
     history_dct: int = HISTORY_DCT
-    dropout: float = 0.1
-    prior: bool = True
+    dropout: float = 0.3
+    prior: bool = False
     mirror: bool = True
     rotate: float = 0.3
+    body_scale: float = 0.0
     time_factors: tuple[float, ...] = (0.8, 0.9, 1.1, 1.25)
     stride: int = 2
     aug_stride: int = 5
@@ -81,7 +84,7 @@ class MLPTrainOptions:
     epochs: int = 30
     batch_size: int = 256
     lr: float = 1e-3
-    weight_decay: float = 1e-4
+    weight_decay: float = 0.01
     patience: int = 5
     nll_weight: float = 0.1
     max_minutes: float = 6.0
@@ -92,6 +95,12 @@ class MLPTrainOptions:
 class TorchMLP(nn.Module):
     """The network of :class:`~hri_gym.humans.prediction.mlp_net.MLPWeights` in torch (for training)."""
 
+    mean: torch.Tensor
+    std: torch.Tensor
+    gain: torch.Tensor
+    bm: torch.Tensor
+    bs: torch.Tensor
+
     def __init__(self, hidden: int, depth: int, mean: np.ndarray, std: np.ndarray, tau: float, horizon: int = 50,
                  history_dct: int = HISTORY_DCT, dropout: float = 0.0) -> None:
         super().__init__()
@@ -99,10 +108,11 @@ class TorchMLP(nn.Module):
         self.drop = nn.Dropout(dropout)
         f = mean.size
         sizes = [f] + [hidden] * depth + [(MEAN_DCT + SIGMA_DCT) * _C]
-        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(sizes))
-        with torch.no_grad():  # start at the prior: zero correction, sigma of one unit
-            self.layers[-1].weight.mul_(0.1)
-            self.layers[-1].bias.zero_()
+        self.linears = [nn.Linear(a, b) for a, b in itertools.pairwise(sizes)]
+        self.layers = nn.ModuleList(self.linears)
+        with torch.no_grad():  # start near the prior (zero velocity without one), sigma of one unit
+            self.linears[-1].weight.mul_(0.1)
+            self.linears[-1].bias.zero_()
         self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
         self.register_buffer("gain", torch.tensor(damped_gain(horizon, tau), dtype=torch.float32))
@@ -112,9 +122,9 @@ class TorchMLP(nn.Module):
 
     def coefficients(self, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = (inputs.reshape(inputs.shape[0], -1) - self.mean) / self.std
-        for i, layer in enumerate(self.layers):
+        for i, layer in enumerate(self.linears):
             h = layer(h)
-            if i < len(self.layers) - 1:
+            if i < len(self.linears) - 1:
                 h = self.drop(nn.functional.silu(h))
         m = MEAN_DCT * _C
         return h[:, :m].reshape(-1, MEAN_DCT, _C), h[:, m:].reshape(-1, SIGMA_DCT, _C)
@@ -130,7 +140,7 @@ class TorchMLP(nn.Module):
         return disp, log_s.reshape(b, self.horizon, N_JOINTS, 3)
 
     def export(self, options: dict[str, Any] | None = None) -> MLPWeights:
-        layers = tuple((lay.weight.detach().numpy().T.copy(), lay.bias.detach().numpy().copy()) for lay in self.layers)
+        layers = tuple((lay.weight.detach().numpy().T.copy(), lay.bias.detach().numpy().copy()) for lay in self.linears)
         return MLPWeights(layers, self.mean.numpy(), self.std.numpy(), self.tau, 50, self.horizon,
                           self.history_dct, options or {})
 
@@ -165,9 +175,10 @@ def prepare(recordings: list[Recording], stride: int, history_dct: int = HISTORY
 
 
 def augment(inputs: torch.Tensor, velocity: torch.Tensor, target: torch.Tensor, mask: torch.Tensor,
-            gen: torch.Generator, mirror: bool, rotate: float) -> tuple[torch.Tensor, ...]:
-    """Mirror half the batch left-right (in the body frame) and rotate each window about z by
-    up to ``rotate`` rad (as a heading error would), the same for inputs and targets."""
+            gen: torch.Generator, mirror: bool, rotate: float, body_scale: float = 0.0) -> tuple[torch.Tensor, ...]:
+    """Mirror half the batch left-right (in the body frame), rotate each window about z by up to
+    ``rotate`` rad (as a heading error would) and scale it by up to ``1 +- body_scale`` (a
+    larger or smaller person moving alike), the same for inputs and targets."""
     b = inputs.shape[0]
     if mirror:
         perm = list(rep.MIRROR)
@@ -190,6 +201,10 @@ def augment(inputs: torch.Tensor, velocity: torch.Tensor, target: torch.Tensor, 
             return torch.stack([cc * x[..., 0] - ss * x[..., 1], ss * x[..., 0] + cc * x[..., 1], x[..., 2]], dim=-1)
 
         inputs, velocity, target = rot(inputs), rot(velocity), rot(target)
+    if body_scale > 0:
+        f = 1 + (torch.rand(b, generator=gen) * 2 - 1) * body_scale
+        inputs, velocity = inputs * f[:, None, None, None], velocity * f[:, None, None]
+        target = target * f[:, None, None, None]
     return inputs, velocity, target, mask
 
 
@@ -266,7 +281,8 @@ def fit(model: TorchMLP, train: dict[str, np.ndarray], val: dict[str, np.ndarray
         tot = 0.0
         for i in range(0, n, opt.batch_size):
             idx = perm[i : i + opt.batch_size]
-            batch = augment(*(t[idx] for t in tr), gen=gen, mirror=opt.mirror, rotate=opt.rotate)
+            xi, xv, xt, xm = (t[idx] for t in tr)
+            batch = augment(xi, xv, xt, xm, gen, mirror=opt.mirror, rotate=opt.rotate, body_scale=opt.body_scale)
             err, nll = loss_terms(model, *batch)
             loss = err / UNIT_M + opt.nll_weight * nll
             optim.zero_grad()
@@ -346,19 +362,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--data", default=None, help="data root (default: $HRI_GYM_DATA)")
     p.add_argument("--datasets", default="buetepage,thumm", help="comma-separated data sets to train on")
-    p.add_argument("--no-prior", action="store_true", help="predict the displacement directly (no damped prior)")
+    p.add_argument("--prior", action="store_true", help="learn a correction to the damped constant velocity (default: "
+                   "the displacement itself, which did better on the validation groups)")
     p.add_argument("--no-augment", action="store_true", help="no mirroring, rotation or time scaling")
     for name, typ in (("hidden", int), ("depth", int), ("epochs", int), ("lr", float), ("max-minutes", float),
                       ("seed", int), ("nll-weight", float), ("stride", int), ("weight-decay", float),
-                      ("history-dct", int), ("dropout", float)):
+                      ("history-dct", int), ("dropout", float), ("body-scale", float)):
         p.add_argument(f"--{name}", type=typ, default=None)
     a = p.parse_args(argv)
     opt = MLPTrainOptions(out=a.out, fold=None if a.ship else a.fold, data=a.data,
-                          datasets=tuple(s for s in a.datasets.split(",") if s), prior=not a.no_prior)
+                          datasets=tuple(s for s in a.datasets.split(",") if s), prior=a.prior)
     if a.no_augment:
-        opt.mirror, opt.rotate, opt.time_factors = False, 0.0, ()
+        opt.mirror, opt.rotate, opt.time_factors, opt.body_scale = False, 0.0, (), 0.0
     for name in ("hidden", "depth", "epochs", "lr", "max_minutes", "seed", "nll_weight", "stride", "weight_decay",
-                 "history_dct", "dropout"):
+                 "history_dct", "dropout", "body_scale"):
         if getattr(a, name) is not None:
             setattr(opt, name, getattr(a, name))
     try:
