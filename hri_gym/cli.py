@@ -40,8 +40,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--d-safe", type=float, nargs=3, metavar=("ARMS", "TORSO", "HEAD"), default=None,
                      help="safe distances in metres (default: 0.4 0.5 0.6; 0 turns a region off for the filter)")
     run.add_argument("--filter", action="store_true", help="wrap the env in the VFI safety filter")
-    run.add_argument("--predictor", choices=["none", "zero", "constant", "vae"], default="none",
-                     help="with --filter: forecast the person (zero or constant velocity, or the shipped VAE: needs the predict extra)")
+    run.add_argument("--predictor", choices=["none", "zero", "constant", "mlp", "vae"], default="none",
+                     help="with --filter: forecast the person (zero or constant velocity, the shipped motion MLP, "
+                          "or the shipped VAE: needs the predict extra)")
     run.add_argument("--k-sigma", type=float, default=0.0, help="with --filter: K_sigma of eq. 5.31")
     run.add_argument("--eta-d", type=float, default=1.0, help="with --filter: VFI gain (1/s)")
     run.add_argument("--jacobians", type=int, choices=[1, 3], default=3, help="with --filter: rows per entity")
@@ -120,7 +121,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _wrap_filter(env: gym.Env, args: argparse.Namespace) -> gym.Env:
-    from hri_gym.humans.prediction import ConstantVelocityPredictor, ZeroVelocityPredictor
+    from hri_gym.humans.prediction import (
+        ConstantVelocityPredictor,
+        MotionMLPPredictor,
+        ZeroVelocityPredictor,
+    )
     from hri_gym.safety import SafetyFilter
 
     if args.predictor == "vae":
@@ -128,7 +133,8 @@ def _wrap_filter(env: gym.Env, args: argparse.Namespace) -> gym.Env:
 
         predictor = VAEPredictor.pretrained()
     else:
-        predictors = {"none": None, "zero": ZeroVelocityPredictor, "constant": ConstantVelocityPredictor}
+        predictors = {"none": None, "zero": ZeroVelocityPredictor, "constant": ConstantVelocityPredictor,
+                      "mlp": MotionMLPPredictor.pretrained}
         make = predictors[args.predictor]
         predictor = None if make is None else make()
     return SafetyFilter(
