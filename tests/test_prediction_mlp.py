@@ -20,6 +20,7 @@ from hri_gym.humans.prediction.mlp_net import (
     MEAN_DCT,
     SIGMA_DCT,
     MLPWeights,
+    body_inputs,
     dct_basis,
     mirror_points,
     n_inputs,
@@ -301,7 +302,6 @@ def test_shipped_weights_predict_a_walking_person_along_their_path(shipped: Moti
 
 def test_torch_and_numpy_forecasts_agree_to_1e5() -> None:
     torch = pytest.importorskip("torch")
-    from hri_gym.humans.prediction.mlp_net import body_inputs
     from hri_gym.humans.prediction.mlp_train import TorchMLP
 
     torch.manual_seed(0)
@@ -322,6 +322,26 @@ def test_torch_and_numpy_forecasts_agree_to_1e5() -> None:
     np.testing.assert_allclose(fc.raw_mean, world, atol=1e-5)
     sig = 0.1 * np.exp(log_s.numpy().astype(float))
     np.testing.assert_allclose(fc.raw_sigma[..., 2], sig[..., 2], rtol=1e-5)
+
+
+def test_the_shipped_weights_match_the_same_network_in_torch(shipped: MotionMLPPredictor) -> None:
+    torch = pytest.importorskip("torch")
+    from hri_gym.humans.prediction.mlp_train import TorchMLP
+
+    w = shipped.weights
+    model = TorchMLP(w.layers[0][0].shape[1], len(w.layers) - 1, w.input_mean, w.input_std, w.tau_frames,
+                     history_dct=w.history_dct).eval()
+    with torch.no_grad():
+        for lin, (wt, b) in zip(model.linears, w.layers, strict=True):
+            lin.weight.copy_(torch.from_numpy(wt.T.copy()))
+            lin.bias.copy_(torch.from_numpy(b))
+    hs = np.stack([_moving(s) for s in range(8)])
+    yaw, _ = rep.estimate_heading(hs, np.ones(hs.shape[:3], bool))
+    inputs, vel, last = body_inputs(hs, yaw, w.history_dct)
+    with torch.no_grad():
+        disp, _ = model(torch.tensor(inputs, dtype=torch.float32), torch.tensor(vel, dtype=torch.float32))
+    world = rep.rotate_z(last[:, None] + disp.numpy().astype(float), yaw) + hs[:, -1, 0][:, None, None]
+    np.testing.assert_allclose(shipped.forecast_batch(hs).raw_mean, world, atol=1e-5)
 
 
 def test_the_augmentation_is_consistent_and_mirroring_twice_is_identity() -> None:
@@ -355,7 +375,6 @@ def test_a_few_training_steps_lower_the_loss() -> None:
     rng = np.random.default_rng(0)
     n = 256
     hs = np.stack([_moving(s) for s in range(n)]) + rng.uniform(-0.02, 0.02, (n, 1, 1, 3)) * np.arange(50)[None, :, None, None]
-    from hri_gym.humans.prediction.mlp_net import body_inputs
 
     yaw, _ = rep.estimate_heading(hs, np.ones(hs.shape[:3], bool))
     inputs, vel, _ = body_inputs(hs, yaw)
@@ -396,3 +415,14 @@ def test_prepare_and_score_a_fold_on_the_data() -> None:
     zv = s["thumm"]["predictors"]["zero velocity"]
     assert zv["ratio_to_zero_velocity"] == 1.0 and zv["first_frame_gap_mm"] == 0.0
     assert 0 < zv["0.2s"] < zv["1.66s"]
+
+
+@needs_data
+def test_the_generalisation_command_writes_its_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hri_gym.humans.prediction import generalisation
+
+    out = tmp_path / "g.json"
+    assert generalisation.main(["--folds", "6", "--stride", "40", "--json", str(out)]) == 0
+    assert "| zero velocity |" in capsys.readouterr().out
+    data = __import__("json").loads(out.read_text())
+    assert data["summary"]["thumm"]["folds"][0]["fold"] == 6 and data["fold_groups"]["6"]["test"][0] == "thumm/RobotHandball"
