@@ -398,6 +398,7 @@ def test_a_few_training_steps_lower_the_loss() -> None:
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @needs_data
 def test_prepare_and_score_a_fold_on_the_data() -> None:
     from hri_gym.humans.prediction.generalisation import Tally, score_fold
@@ -417,6 +418,7 @@ def test_prepare_and_score_a_fold_on_the_data() -> None:
     assert 0 < zv["0.2s"] < zv["1.66s"]
 
 
+@pytest.mark.slow
 @needs_data
 def test_the_generalisation_command_writes_its_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from hri_gym.humans.prediction import generalisation
