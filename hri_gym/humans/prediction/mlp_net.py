@@ -17,6 +17,7 @@ a test checks the two agree to 1e-5.
 
 from __future__ import annotations
 
+import functools
 import io
 import itertools
 import json
@@ -70,13 +71,16 @@ def dct_basis(n: int, k: int) -> np.ndarray:
     return b
 
 
+@functools.lru_cache(maxsize=8)
 def history_projection(length: int, n_dct: int = HISTORY_DCT) -> np.ndarray:
     """``(RECENT_FRAMES + n_dct, length)``: rows pick frames ``-2 .. -(RECENT_FRAMES + 1)`` of
-    the history, then project it on its first ``n_dct`` DCT basis vectors."""
+    the history, then project it on its first ``n_dct`` DCT basis vectors (read-only, cached:
+    it is used at every update)."""
     p = np.zeros((RECENT_FRAMES + n_dct, length))
     for r in range(RECENT_FRAMES):
         p[r, length - 2 - r] = 1.0
     p[RECENT_FRAMES:] = dct_basis(length, n_dct).T
+    p.setflags(write=False)
     return p
 
 

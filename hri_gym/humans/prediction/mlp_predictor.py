@@ -177,6 +177,10 @@ class MotionMLPPredictor:
         yaw, ok = rep.estimate_heading(pos, val)
         stale = self._staleness(val)
         ok = ok & (stale.max(axis=1) <= self.max_stale_frames) & np.isfinite(pos).all(axis=(1, 2, 3))
+        if ok.all():  # the usual case: no fallback arrays to build
+            raw_mean, raw_sigma = self._network(pos, yaw)
+            mean = raw_mean - self._fade[None, :, None, None] * (raw_mean[:, :1] - last[:, None])
+            return MLPForecast(mean, raw_mean, raw_sigma * self.calibration.scale[None, :, :, None], raw_sigma, ok, last)
         mean = np.repeat(last[:, None], h, axis=1)
         raw_mean = mean.copy()
         sigma = self._zero_velocity_sigma(stale)
