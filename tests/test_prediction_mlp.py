@@ -203,6 +203,12 @@ def test_fallbacks_to_zero_velocity_with_a_flag_and_a_reason(random_predictor: M
     out = random_predictor.predict(narrow)
     assert out.fallback and "heading" in out.fallback_reason
     assert random_predictor.fallback_reason(h, np.ones((50, N_JOINTS), bool)) == ""
+    # A batch mixing both: each window gets what it would get alone.
+    full = np.ones((50, N_JOINTS), bool)
+    fc = random_predictor.forecast_batch(np.stack([h, h]), np.stack([full, mask]))
+    assert fc.ok.tolist() == [True, False]
+    np.testing.assert_allclose(fc.mean[0], random_predictor.predict(h).mean, atol=1e-6)
+    np.testing.assert_allclose(fc.sigma[1], random_predictor.predict(h, mask).sigma)
 
 
 def test_bad_input_is_a_clear_error(random_predictor: MotionMLPPredictor) -> None:
