@@ -45,7 +45,7 @@ EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 #: Bump when a change of the runner or the metrics makes stored episodes stale.
 SUITE_VERSION = 4
 
-PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae", "zero_vel_sigma", "const_vel_sigma")
+PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae", "mlp", "zero_vel_sigma", "const_vel_sigma")
 #: Predictors that need the VAE's weights (the ``*_sigma`` ones borrow its sigma).
 VAE_PREDICTORS = ("vae", "zero_vel_sigma", "const_vel_sigma")
 PEOPLE = ("scripted", "recorded", "perceived")

@@ -118,6 +118,10 @@ def _make_predictor(name: str) -> Any:
         return ZeroVelocityPredictor()
     if name == "constant_velocity":
         return ConstantVelocityPredictor()
+    if name == "mlp":  # the default learned predictor (numpy only: no extra needed)
+        from hri_gym.humans.prediction import pretrained
+
+        return pretrained()
     if name in ("zero_vel_sigma", "const_vel_sigma"):
         from hri_gym.humans.prediction.borrowed import BorrowedSigmaPredictor
 
