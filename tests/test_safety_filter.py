@@ -31,6 +31,7 @@ from hri_gym.safety import (
     reasons,
     stop_command,
 )
+from hri_gym.safety.guard import RANGE_TOLERANCE
 from hri_gym.safety.tick import ControlTick
 
 ROBOT = RobotModel.panda()
@@ -425,10 +426,13 @@ def test_stop_when_q_is_outside_its_range_pulls_it_back() -> None:
     for k in range(1500):
         tick = make_tick(q=q, qd_previous=prev, human=far_person(math.floor(k * DT * 30) / 30), time=k * DT)
         qd = filt(tick)
-        assert filt.report.stopped and filt.report.reason.startswith(reasons.ROBOT_OUT_OF_LIMITS)
+        if max(outside) > RANGE_TOLERANCE:  # a clear excursion stops; a small one only pulls back
+            assert filt.report.stopped and filt.report.reason.startswith(reasons.ROBOT_OUT_OF_LIMITS)
+            assert (qd[[1, 2, 4, 5, 6]] == 0).all()
+        else:
+            assert not filt.report.stopped, filt.report.reason
         assert_within_limits(qd, prev)
         assert qd[0] <= 0 and qd[3] >= 0  # never further out
-        assert (qd[[1, 2, 4, 5, 6]] == 0).all()
         q = q + qd * DT
         prev = qd
         now = [q[0] - LIM.q_max[0], LIM.q_min[3] - q[3]]
@@ -441,7 +445,7 @@ def test_stop_when_q_is_outside_its_range_pulls_it_back() -> None:
 def test_stop_out_of_range_while_moving_outwards_turns_back() -> None:
     filt = make_filter()
     q = Q0.copy()
-    q[5] = LIM.q_max[5] + 0.01
+    q[5] = LIM.q_max[5] + 2 * RANGE_TOLERANCE
     prev = np.zeros(7)
     prev[5] = 0.5  # still moving further out
     tick = make_tick(q=q, qd_previous=prev, human=far_person())

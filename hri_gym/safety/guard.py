@@ -46,9 +46,12 @@ from hri_gym.safety.reasons import (
 )
 from hri_gym.safety.tick import N_ARM, ControlTick, TickReport
 
-#: How far past a range limit (rad) a joint may be before the robot is stopped: the
-#: simulator's limits are soft, so a joint resting on its limit may sit a hair past it.
-RANGE_TOLERANCE = 1e-3
+#: How far past a range limit (rad) a joint may be before the robot is stopped; within it the
+#: range bounds pull the joint back. The simulator's limits are soft and its velocity servos
+#: track a command within a few hundredths of a rad/s while other joints accelerate hard, so a
+#: joint driven to its limit overshoots it by a few milliradians (measured: joint 7 by 1.3 mrad
+#: while the relaxed filter swung the elbow away, issue 11). A state further out is a fault.
+RANGE_TOLERANCE = 0.02
 
 
 class TickState:
