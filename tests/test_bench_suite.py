@@ -64,7 +64,7 @@ def test_shipped_experiments_validate() -> None:
         exp = resolve(n)
         assert exp.conditions and exp.headline
     pred = resolve("prediction")
-    assert len(pred.conditions) == 84  # 4 safe-distance settings x 7 methods x 3 people
+    assert len(pred.conditions) == 96  # 4 safe-distance settings x 8 methods x 3 people
     ents = resolve("entities")
     assert {tuple(c.settings["entities"]) for c in ents.conditions} == {
         ("ee",),
