@@ -17,24 +17,13 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")  # one thread, as in the control loop
 
 import argparse  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from benchmarks.bench_vae import times_ms  # noqa: E402
+
 #: Median wall time (ms) one update may take.
 BAR_MS = 1.0
-
-
-def _times_ms(fn: Callable[[], object], repeats: int, warmup: int = 100) -> np.ndarray:
-    for _ in range(warmup):
-        fn()
-    out = np.empty(repeats)
-    for i in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out[i] = time.perf_counter() - t0
-    return 1000.0 * out
 
 
 def _history(rng: np.random.Generator) -> np.ndarray:
@@ -68,11 +57,11 @@ def main(argv: list[str] | None = None) -> int:
         pred.predict(hist.array, hist.mask, made_at=hist.last_time or 0.0)
 
     rows = {
-        "motion MLP: predict, complete history": _times_ms(lambda: pred.predict(history, made_at=1.0), args.repeats),
-        "motion MLP: predict, a hand missing in the last 5 frames": _times_ms(
+        "motion MLP: predict, complete history": times_ms(lambda: pred.predict(history, made_at=1.0), args.repeats),
+        "motion MLP: predict, a hand missing in the last 5 frames": times_ms(
             lambda: pred.predict(history, mask, made_at=1.0), args.repeats),
-        "motion MLP: the network alone": _times_ms(lambda: pred.weights.run(inputs), args.repeats),
-        "motion MLP: PoseHistory.push + predict": _times_ms(push_predict, args.repeats),
+        "motion MLP: the network alone": times_ms(lambda: pred.weights.run(inputs), args.repeats),
+        "motion MLP: PoseHistory.push + predict": times_ms(push_predict, args.repeats),
     }
     if not args.no_vae:
         import torch
@@ -81,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
 
         torch.set_num_threads(1)
         vae = VAEPredictor.pretrained(num_threads=1)
-        rows["VAE pair: predict, complete history"] = _times_ms(lambda: vae.predict(history, made_at=1.0), args.repeats)
+        rows["VAE pair: predict, complete history"] = times_ms(lambda: vae.predict(history, made_at=1.0), args.repeats)
     print(f"predictor update, numpy {np.__version__}, one thread, {args.repeats} calls each")
     width = max(len(k) for k in rows)
     print(f"{'':<{width}} {'median ms':>10} {'p90 ms':>8}")

@@ -16,7 +16,8 @@ from collections.abc import Callable
 import numpy as np
 
 
-def _times_ms(fn: Callable[[], object], repeats: int, warmup: int = 100) -> np.ndarray:
+def times_ms(fn: Callable[[], object], repeats: int, warmup: int = 100) -> np.ndarray:
+    """Wall time (ms) of ``repeats`` calls of ``fn`` after ``warmup`` untimed ones."""
     for _ in range(warmup):
         fn()
     out = np.empty(repeats)
@@ -68,12 +69,12 @@ def main(argv: list[str] | None = None) -> int:
         pred.predict(hist.array, hist.mask, made_at=hist.last_time or 0.0)
 
     rows = {
-        "predict, complete history": _times_ms(lambda: pred.predict(history, made_at=1.0), args.repeats),
-        "predict, a hand missing in the last 5 frames": _times_ms(
+        "predict, complete history": times_ms(lambda: pred.predict(history, made_at=1.0), args.repeats),
+        "predict, a hand missing in the last 5 frames": times_ms(
             lambda: pred.predict(history, mask, made_at=1.0), args.repeats
         ),
-        "the two networks alone": _times_ms(networks, args.repeats),
-        "PoseHistory.push + predict": _times_ms(push_predict, args.repeats),
+        "the two networks alone": times_ms(networks, args.repeats),
+        "PoseHistory.push + predict": times_ms(push_predict, args.repeats),
     }
     print(f"VAE predictor update, torch {torch.__version__}, {torch.get_num_threads()} thread(s), "
           f"{args.repeats} calls each")

@@ -59,9 +59,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--jacobians", type=int, choices=[1, 3], default=3, help="with --filter: rows per entity")
     run.add_argument("--entities", nargs="+", default=["ee"], help="with --filter: robot points kept away")
     run.add_argument("--zeta", action="store_true", help="with --filter: use the person's velocity")
-    run.add_argument("--on-infeasible", choices=["relax", "stop"], default="relax",
-                     help="with --filter: when the QP has no solution, relax the distance rows (default) or stop (the thesis)")
-    run.add_argument("--solver", choices=["piqp", "daqp"], default="piqp", help="with --filter: the QP backend")
+    # Validated by FilterConfig (one list of the options), reported as a clear error.
+    run.add_argument("--on-infeasible", default="relax",
+                     help="with --filter: when the QP has no solution, 'relax' the distance rows (default) or 'stop' (the thesis)")
+    run.add_argument("--solver", default="piqp", help="with --filter: the QP backend, 'piqp' (default) or 'daqp'")
 
     sub.add_parser("scenarios", help="list the scripted human scenarios")
 

@@ -138,7 +138,7 @@ def assert_within_limits(qd: np.ndarray, qd_previous: np.ndarray, dt: float = DT
 def assert_stop(filt: VFIFilter, tick: ControlTick, qd: np.ndarray, reason: str) -> None:
     """The stop command: the reason, the limits, and the hardest allowed deceleration."""
     report = filt.report
-    assert report.stopped, f"expected a stop ({reason}); got {filt.summary()}"
+    assert report.stopped, f"expected a stop ({reason}); got {filt.report.summary()}"
     assert report.reason.startswith(reason), report.reason
     prev = np.asarray(tick.qd_previous, float)
     assert_within_limits(qd, prev)
@@ -164,7 +164,7 @@ def test_far_person_leaves_the_nominal_unchanged(v, mode) -> None:
         qd_nominal=qd_nom, v_nominal=v if mode == "cartesian" else None, qd_previous=qd_nom, human=far_person()
     )
     qd = filt(tick)
-    assert not filt.report.stopped, filt.summary()
+    assert not filt.report.stopped, filt.report.summary()
     np.testing.assert_allclose(qd, qd_nom, rtol=0, atol=1e-6)
     assert filt.report.active_rows == 0 and not filt.report.relaxed
     assert (filt.report.margin > 1.0).all()
@@ -333,7 +333,7 @@ def test_stop_on_a_skeleton_jump_and_recover_on_a_new_track() -> None:
         assert_stop(filt, tick, filt(tick), reasons.HUMAN_IMPLAUSIBLE)
     # One implausible frame more: it is a new track, not a glitch.
     qd = filt(_moving_tick(pose(jumped, (2 + n) / 30), time=(2 + n) / 30))
-    assert not filt.report.stopped, filt.summary()
+    assert not filt.report.stopped, filt.report.summary()
     np.testing.assert_allclose(qd, MOVING, atol=1e-6)
 
 
@@ -397,7 +397,7 @@ def test_stop_when_the_predictor_raises_and_resume() -> None:
     assert "the network is gone" in filt.report.reason
     predictor.broken = False
     filt(_moving_tick(far_person(1 / 30), time=1 / 30))
-    assert not filt.report.stopped, filt.summary()
+    assert not filt.report.stopped, filt.report.summary()
 
 
 @pytest.mark.parametrize("what", ["mean", "sigma"])
@@ -854,7 +854,7 @@ def test_filter_reset_after_the_clock_goes_back() -> None:
         filt(make_tick(human=far_person(k / 30), time=k / 30))
     elsewhere = pose(STANDING + np.array([-2.0, 2.0, -0.8]), 0.0)
     qd = filt(make_tick(qd_nominal=MOVING, qd_previous=MOVING, human=elsewhere, time=0.0))
-    assert not filt.report.stopped, filt.summary()
+    assert not filt.report.stopped, filt.report.summary()
     np.testing.assert_allclose(qd, MOVING, atol=1e-6)
 
 

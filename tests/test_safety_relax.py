@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from people import STANDING
 from scipy.optimize import linprog
@@ -161,8 +161,7 @@ def test_relaxed_command_never_nearer_than_the_stop_after_one_tick(offset, previ
     filt = VFIFilter(ROBOT, FilterConfig(d_safe=HEAD_ONLY, entities=BOXED, solver=backend), dt=DT)
     tick = boxed_in_tick(offset, previous)
     qd = filt(tick)
-    if not filt.report.relaxed:
-        return  # this offset left a way out: nothing to compare
+    assume(filt.report.relaxed)  # an offset that leaves a way out has nothing to compare
     obstacle = filt.obstacle
     assert obstacle is not None
     _, full = filt.bounds(Q0, previous)
@@ -182,21 +181,27 @@ def test_relaxed_command_never_nearer_than_the_stop_after_one_tick(offset, previ
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("seed", range(20))
-def test_piqp_and_daqp_agree_on_the_filters_problems(seed) -> None:
-    rng = np.random.default_rng(seed)
-    filt = VFIFilter(ROBOT, FilterConfig(entities=("ee", "joint6")), dt=DT)
-    q = Q0 + rng.uniform(-0.3, 0.3, 7)
-    ee = ROBOT.frame_position("ee", q)
-    direction = rng.normal(size=3)
-    direction /= np.linalg.norm(direction)
-    body = head_at(ee + rng.uniform(0.62, 0.8) * direction)
-    nominal = np.linalg.pinv(ROBOT.frame_jacobian("ee", q)) @ (-0.4 * direction)
-    previous = rng.uniform(-0.2, 0.2, 7)
-    tick = make_tick(body, nominal=nominal, previous=previous, q=q)
-    problem = filt.build_problem(filt.state_at(tick))
-    a, b = QPSolver("piqp").solve(problem), QPSolver("daqp").solve(problem)
-    assert a.found == b.found
-    if a.found:
-        np.testing.assert_allclose(a.x, b.x, atol=1e-6)
-        assert a.status == b.status == "solved"
+def test_piqp_and_daqp_agree_on_the_filters_problems() -> None:
+    """20 random ticks near a person (some infeasible from the acceleration limit): the two
+    backends find the same ones solvable, with the same solution, and report the rest the same."""
+    solved = 0
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        filt = VFIFilter(ROBOT, FilterConfig(entities=("ee", "joint6")), dt=DT)
+        q = Q0 + rng.uniform(-0.3, 0.3, 7)
+        ee = ROBOT.frame_position("ee", q)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        body = head_at(ee + rng.uniform(0.62, 0.8) * direction)
+        nominal = np.linalg.pinv(ROBOT.frame_jacobian("ee", q)) @ (-0.4 * direction)
+        tick = make_tick(body, nominal=nominal, previous=rng.uniform(-0.2, 0.2, 7), q=q)
+        problem = filt.build_problem(filt.state_at(tick))
+        a, b = QPSolver("piqp").solve(problem), QPSolver("daqp").solve(problem)
+        assert a.found == b.found, (seed, a.status, b.status)
+        if a.found:
+            solved += 1
+            np.testing.assert_allclose(a.x, b.x, atol=1e-6)
+            assert a.status == b.status == "solved"
+        else:
+            assert a.status == b.status == "infeasible", (seed, a.status, b.status)
+    assert solved >= 10, f"only {solved} of 20 problems solvable: the comparison says little"

@@ -71,7 +71,7 @@ def test_unwrapped_reset_starts_the_filter_afresh() -> None:
         base.step(np.zeros(3))
     base.reset(seed=1)  # a person elsewhere
     base.step(np.zeros(3))
-    assert not env.filter.report.reason.startswith(reasons.HUMAN_IMPLAUSIBLE), env.filter.summary()
+    assert not env.filter.report.reason.startswith(reasons.HUMAN_IMPLAUSIBLE), env.filter.report.summary()
     env.close()
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from typing import Any
 
 import numpy as np
 
@@ -131,13 +130,17 @@ class GuardedController(ABC):
         """The person as last trusted (None before the first trusted frame)."""
         return self.person.obstacle
 
-    def bounds(self, q: np.ndarray, qd_previous: np.ndarray) -> tuple[JointBounds, JointBounds]:
+    def bounds(
+        self, q: np.ndarray, qd_previous: np.ndarray, physical: JointBounds | None = None,
+    ) -> tuple[JointBounds, JointBounds]:
         """``(physical, full)`` joint bounds: velocity and acceleration limits, and those with
         the range limits too. Where a range bound cannot be reached within the acceleration
         limit (a joint past its range, or moving too fast towards it), that joint's bounds
         collapse onto the physical bound nearest to the range bound: it goes towards it as
-        fast as it may, never further away."""
-        physical = self._physical(qd_previous)
+        fast as it may, never further away. ``physical``: those of ``qd_previous``, if the
+        caller has them already."""
+        if physical is None:
+            physical = self._physical(qd_previous)
         rng = self.range_limit.compute_bounds(q)
         full = JointBounds(
             np.minimum(np.maximum(rng.lower, physical.lower), physical.upper),
@@ -165,7 +168,7 @@ class GuardedController(ABC):
         physical = self._physical(prev)
         try:
             self.person.see(tick.human)
-            reason = self._check(tick, prev)
+            reason = self._check(tick, prev, physical)
             if reason:
                 return self.stop(self.state.full if reason != ROBOT_STATE_NOT_FINITE else physical, reason)
             qd = self.decide(self.state)
@@ -189,14 +192,14 @@ class GuardedController(ABC):
             raise ValueError(f"the guard would stop the robot at this tick: {reason}")
         return self.state
 
-    def _check(self, tick: ControlTick, prev: np.ndarray) -> str:
+    def _check(self, tick: ControlTick, prev: np.ndarray, physical: JointBounds | None = None) -> str:
         """Fill :attr:`state`; the reason to stop, or ""."""
         s = self.state
         q = np.asarray(tick.q, dtype=float)
         if q.shape != (N_ARM,) or not np.isfinite(q).all():
             return ROBOT_STATE_NOT_FINITE
         s.time, s.q, s.qd_previous = float(tick.time), q, prev
-        s.physical, s.full = self.bounds(q, prev)
+        s.physical, s.full = self.bounds(q, prev, physical)
         lim = self.robot.limits
         if (q < lim.q_min - RANGE_TOLERANCE).any() or (q > lim.q_max + RANGE_TOLERANCE).any():
             return ROBOT_OUT_OF_LIMITS
@@ -242,10 +245,6 @@ class GuardedController(ABC):
     def decide(self, state: TickState) -> np.ndarray:
         """The joint velocity (rad/s) for this tick, from a state that passed every check;
         :meth:`stop` to stop. The guard clips it into ``state.full``."""
-
-    def summary(self) -> dict[str, Any]:
-        """The last tick's report as plain values."""
-        return self.report.summary()
 
 
 def _previous(tick: ControlTick) -> np.ndarray:

@@ -78,6 +78,8 @@ class TickReport:
 
     def __init__(self) -> None:
         self.margin = np.full(len(REGIONS), np.nan)
+        self.slack: dict[str, float] = {}
+        self.conflict: dict[str, Any] = {}
         self.clear()
 
     def clear(self) -> None:
@@ -90,8 +92,12 @@ class TickReport:
         self.margin[:] = np.nan
         self.solve_time = 0.0
         self.solver_status = ""
-        self.slack: dict[str, float] = {}
-        self.conflict: dict[str, Any] = {}
+        # Replaced, never mutated, by the controllers: a new dict only after a tick that filled
+        # one (this runs at every tick).
+        if self.slack:
+            self.slack = {}
+        if self.conflict:
+            self.conflict = {}
 
     @property
     def status(self) -> str:
