@@ -5,7 +5,7 @@ The flow, one module per stage:
 * :mod:`~hri_gym.humans.live.camera`: colour + aligned depth frames from a RealSense camera, a
   recorded RealSense session file, a folder of images with depth arrays, or arrays in memory;
   the camera intrinsics and the camera's pose in the robot's world frame (calibration file).
-* :mod:`~hri_gym.humans.live.realsense`: RealSense cameras and session files (``.bag``,
+* :mod:`~hri_gym.humans.live.camera.realsense`: RealSense cameras and session files (``.bag``,
   ``.db3``) through pyrealsense2's pipeline, deterministic frame-by-frame playback.
 * :mod:`~hri_gym.humans.live.pose`: MediaPipe's 33 landmarks -> the 9-point skeleton (thesis
   Table 3.1), anchored in 3D by the depth image (3.4), scaled by eq. 3.1, each joint placed by
