@@ -15,6 +15,7 @@ torch.set_num_threads(1)  # small models: one thread is fastest, and the machine
 
 from hri_gym.humans.prediction import Prediction, Predictor  # noqa: E402
 from hri_gym.humans.prediction import train as tr  # noqa: E402
+from hri_gym.humans.prediction import vae_fit as vf  # noqa: E402
 from hri_gym.humans.prediction.vae import (  # noqa: E402
     PoseVAE,
     VAEConfig,
@@ -124,11 +125,11 @@ def test_fit_model_early_stops_checkpoints_and_resumes(tmp_path: Path) -> None:
     torch.manual_seed(0)
     x, y = _synthetic(256, TINY)
     xv, yv = _synthetic(64, TINY, seed=1)
-    train_set = tr._Set(x, y, torch.ones_like(y), np.zeros(256, int))
-    val_set = tr._Set(xv, yv, torch.ones_like(yv), np.zeros(64, int))
+    train_set = vf._Set(x, y, torch.ones_like(y), np.zeros(256, int))
+    val_set = vf._Set(xv, yv, torch.ones_like(yv), np.zeros(64, int))
     opts = tr.TrainOptions(batch_size=16, patience=3, kl_warmup=1, seed=3, mirror=False)
     ck = tmp_path / "tiny.ckpt.pt"
-    progress = tr._Progress(io.StringIO(), enabled=False)
+    progress = vf._Progress(io.StringIO(), enabled=False)
     model = PoseVAE(TINY)
     res = tr.fit_model("tiny", model, train_set, val_set, epochs=12, lr=3e-3, kl_weight=0.1,
                        opts=opts, checkpoint=ck, deadline=math.inf, progress=progress)
