@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 from typing import Any
 
 import gymnasium as gym
@@ -11,6 +10,7 @@ from baselines.no_filter import NoFilter
 from baselines.potential_field import PotentialField
 from baselines.separation_monitoring import SpeedSeparationMonitoring
 from hri_gym.safety.wrapper import ActionFilterWrapper, SafetyFilter
+from hri_gym.validation import did_you_mean
 
 #: name -> wrapper class; each takes ``(env, **options)`` and reports ``info["safety_filter"]``.
 METHODS: dict[str, type[ActionFilterWrapper]] = {
@@ -24,8 +24,7 @@ METHODS: dict[str, type[ActionFilterWrapper]] = {
 def check_method(name: str) -> str:
     """``name`` if it is a known method, else a ValueError that lists them."""
     if name not in METHODS:
-        close = difflib.get_close_matches(name, list(METHODS), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(name, METHODS)
         raise ValueError(f"unknown safety method {name!r}{hint}; choose from: {', '.join(METHODS)}")
     return name
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import json
 import re
 from dataclasses import dataclass
@@ -13,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 import hri_gym  # noqa: F401  (registers the envs)
+from hri_gym.validation import did_you_mean
 
 #: Task name -> registered env id.
 TASKS: dict[str, str] = {
@@ -62,8 +62,7 @@ class AgentError(ValueError):
 
 def _choose(kind: str, name: str, options: tuple[str, ...] | list[str]) -> str:
     if name not in options:
-        close = difflib.get_close_matches(name, list(options), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(name, options)
         raise AgentError(f"unknown {kind} {name!r}{hint}; choose from: {', '.join(options)}")
     return name
 

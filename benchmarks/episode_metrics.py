@@ -60,10 +60,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-REGIONS: tuple[str, ...] = ("arms", "torso", "head")
+from hri_gym.constants import DEEP, REGIONS
 
-#: Depth (m) from which a sample counts as an intrusion (as ``hri_gym.metrics.DEEP``).
-DEEP = 0.02
 #: A critical region counts for jitter only while its margin is below this (m).
 ENGAGED = 0.1
 #: Waiting: end-effector slower than this (m/s) ...

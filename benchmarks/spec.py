@@ -39,7 +39,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hri_gym.constants import REGIONS
 from hri_gym.safety.filter import ON_INFEASIBLE
+from hri_gym.validation import did_you_mean
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 #: Bump when a change of the runner or the metrics makes stored episodes stale.
@@ -61,7 +63,6 @@ POLICIES = ("go_to_target", "pick_place", "agent")
 METHOD_NAMES = ("vfi", "none", "potential_field", "separation_monitoring")
 AGENTS = ("sac", "ppo")
 TRAINED_WITH = ("none", "vfi")
-REGIONS = ("arms", "torso", "head")
 
 TOP_KEYS = {
     "title": str,
@@ -153,10 +154,7 @@ def _check_type(where: str, key: str, value: Any, kind: Any) -> None:
 def _check_keys(where: str, data: dict[str, Any], allowed: dict[str, Any]) -> None:
     for key, value in data.items():
         if key not in allowed:
-            import difflib
-
-            close = difflib.get_close_matches(key, list(allowed), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(key, allowed)
             raise ExperimentError(
                 f"{where}: unknown field {key!r}{hint}; allowed: {', '.join(allowed)}"
             )
@@ -395,10 +393,7 @@ def resolve(name: str, folder: Path = EXPERIMENTS_DIR) -> Experiment:
         return load_experiment(p)
     names = experiment_names(folder)
     if name not in names:
-        import difflib
-
-        close = difflib.get_close_matches(name, names, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(name, names)
         raise ExperimentError(
             f"unknown experiment {name!r}{hint}; choose from: {', '.join(names)}, all, perf"
         )

@@ -83,6 +83,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import hri_gym  # noqa: F401  (registers the environments)
+    from hri_gym.constants import REGIONS
     from hri_gym.envs.base import HRIEnv
     from hri_gym.plots import plot_distances, write_video
     from hri_gym.policies import GoToTarget, PickPlaceSequencer
@@ -93,7 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.human:
         kwargs["human"] = args.human
     if args.d_safe:
-        kwargs["d_safe"] = dict(zip(("arms", "torso", "head"), args.d_safe, strict=True))
+        kwargs["d_safe"] = dict(zip(REGIONS, args.d_safe, strict=True))
     env = gym.make(env_id, **kwargs)
     base = env.unwrapped
     assert isinstance(base, HRIEnv)
@@ -119,7 +120,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sim = record.rows[-1]["time"]
     print(f"simulated {sim:.1f} s in {wall:.1f} s wall time")
     print("region  min distance [m]  safe distance [m]  time inside [s]  time > 2 cm inside [s]")
-    for r in ("arms", "torso", "head"):
+    for r in REGIONS:
         print(
             f"{r:6s}  {summary.min_distance[r]:16.3f}  {base.d_safe[r]:17.2f}  {summary.time_unsafe[r]:15.2f}"
             f"  {summary.time_unsafe_deep[r]:22.2f}"

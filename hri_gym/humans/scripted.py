@@ -19,7 +19,6 @@ done standing.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.procedural import (
     LEFT,
     RIGHT,
@@ -38,9 +38,7 @@ from hri_gym.humans.procedural import (
     lowered_head_posture,
 )
 from hri_gym.humans.source import ArrayHuman
-
-#: Stream rate of every scripted person (the thesis's camera).
-RATE_HZ = 30.0
+from hri_gym.validation import did_you_mean
 
 Point2 = tuple[float, float]
 Point3 = tuple[float, float, float]
@@ -219,7 +217,7 @@ def _approach_stay_leave(p: ApproachStayLeave, rng: np.random.Generator) -> Moti
             plan.walk_to(base + leave_d * u, leave_speed)
     with plan.phase("away"):
         plan.wait(p.away)
-    return plan.render(RATE_HZ)
+    return plan.render(SKELETON_RATE_HZ)
 
 
 @dataclass(frozen=True)
@@ -303,7 +301,7 @@ def _arm_body_head(p: ArmBodyHead, rng: np.random.Generator) -> Motion:
     with plan.phase("return"):
         plan.walk_to(start_xy, p.step_speed, heading=plan.facing(target, start_xy))
         plan.wait(p.end)
-    return plan.render(RATE_HZ)
+    return plan.render(SKELETON_RATE_HZ)
 
 
 @dataclass(frozen=True)
@@ -360,7 +358,7 @@ def _beside_path(p: BesidePath, rng: np.random.Generator) -> Motion:
     )
     with plan.phase("beside_path"):
         plan.wait(p.duration)
-    return plan.render(RATE_HZ)
+    return plan.render(SKELETON_RATE_HZ)
 
 
 @dataclass(frozen=True)
@@ -432,7 +430,7 @@ def _at_place_then_leave(p: AtPlaceThenLeave, rng: np.random.Generator) -> Motio
             plan.walk_to(goal, leave_speed, heading=plan.facing(base, goal))
     with plan.phase("away"):
         plan.wait(p.away)
-    return plan.render(RATE_HZ)
+    return plan.render(SKELETON_RATE_HZ)
 
 
 @dataclass(frozen=True)
@@ -468,7 +466,7 @@ def _out_of_reach(p: OutOfReach, rng: np.random.Generator) -> Motion:
     )
     with plan.phase("out_of_reach"):
         plan.wait(p.duration)
-    return plan.render(RATE_HZ)
+    return plan.render(SKELETON_RATE_HZ)
 
 
 # --------------------------------------------------------------------------------------------
@@ -497,8 +495,7 @@ class Scenario:
         valid = self.param_names
         for key in overrides:
             if key not in valid:
-                close = difflib.get_close_matches(key, valid, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                hint = did_you_mean(key, valid)
                 raise ValueError(
                     f"unknown parameter {key!r} for scenario {self.name!r}{hint}; "
                     f"valid parameters: {', '.join(valid)}"
@@ -529,8 +526,7 @@ def list_scenarios() -> list[str]:
 def get_scenario(name: str) -> Scenario:
     """The scenario called ``name``; an unknown name raises ``ValueError`` listing them."""
     if not isinstance(name, str) or name not in SCENARIOS:
-        close = difflib.get_close_matches(str(name), list(SCENARIOS), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
+        hint = did_you_mean(str(name), SCENARIOS, parens=False)
         raise ValueError(
             f"unknown scripted scenario {name!r}{hint} (scenarios: {', '.join(SCENARIOS)})"
         )

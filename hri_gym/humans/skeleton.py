@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import REGIONS as REGIONS  # the safety regions, re-exported here
+
 JOINT_NAMES: tuple[str, ...] = (
     "torso",
     "neck",
@@ -45,7 +47,6 @@ SEGMENT_NAMES: tuple[str, ...] = (
 # The bounded torso triangle (left shoulder, right shoulder, torso).
 TORSO_TRIANGLE: tuple[int, int, int] = (L_SHOULDER, R_SHOULDER, TORSO)
 
-REGIONS: tuple[str, ...] = ("arms", "torso", "head")
 # Which points, segments and triangles belong to which region (DESIGN.md, "Conventions").
 REGION_POINTS: dict[str, tuple[int, ...]] = {
     "head": (HEAD,),

@@ -8,6 +8,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask, check_positions
 
 
@@ -24,7 +25,7 @@ class HumanSource(ABC):
     """
 
     #: Stream rate in Hz (the thesis's camera: 30 Hz).
-    rate_hz: float = 30.0
+    rate_hz: float = SKELETON_RATE_HZ
 
     @abstractmethod
     def reset(self, seed: int | None = None) -> None:
@@ -108,7 +109,7 @@ class ArrayHuman(HumanSource):
     def __init__(
         self,
         poses: npt.ArrayLike,
-        rate_hz: float = 30.0,
+        rate_hz: float = SKELETON_RATE_HZ,
         mask: npt.ArrayLike | None = None,
         loop: bool = False,
     ) -> None:

@@ -11,10 +11,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hri_gym.constants import N_ARM
 from hri_gym.humans.skeleton import REGIONS, HumanPose
 from hri_gym.safety import reasons
-
-N_ARM = 7
 
 
 class ControlTick:

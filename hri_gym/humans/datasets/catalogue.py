@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import os
 import re
 from pathlib import Path
@@ -16,6 +15,7 @@ from hri_gym.humans.datasets.recording import (
     _clip_name,
 )
 from hri_gym.humans.datasets.vicon import load_vicon
+from hri_gym.validation import did_you_mean, natural_key
 
 ENV_VAR = "HRI_GYM_DATA"
 _HOW_TO = (
@@ -76,10 +76,6 @@ def data_root(path: str | os.PathLike[str] | None = None) -> Path:
 _BUETEPAGE_FILE = re.compile(r"pair_\d+_rec_\d+_user_\d+\.txt")
 
 
-def _natural_key(name: str) -> list[int | str]:
-    return [int(s) if s.isdigit() else s for s in re.split(r"(\d+)", name)]
-
-
 def _clip_files(root: Path, dataset: str) -> dict[str, Path]:
     folder = root / DATASET_FOLDERS[dataset]
     if not folder.is_dir():
@@ -123,7 +119,7 @@ def list_clips(root: str | os.PathLike[str] | None = None, dataset: str | None =
             f"no recognisable clip files in {folders} (Bütepage: <action>/pair_<P>_rec_<R>_user_<U>.txt "
             f"in buetepage_data4/, Vicon: <Task>/<n>.csv in thumm_vicon/); {_HOW_TO}"
         )
-    return sorted(clips, key=_natural_key)
+    return sorted(clips, key=natural_key)
 
 
 def load_clip(
@@ -146,8 +142,7 @@ def load_clip(
     known: dict[str, Path] = {}
     for ds in DATASETS:
         known.update(_clip_files(base, ds))
-    close = difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)
-    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+    hint = did_you_mean(name, known, n=3, parens=False)
     raise UnknownClipError(
         f"unknown clip {name!r} under {base} (names look like "
         f"'buetepage/<action>/pair_<P>_rec_<R>_user_<U>' or 'thumm/<Task>/<n>'; "

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.skeleton import (
     N_JOINTS,
     check_positions,
@@ -20,8 +21,8 @@ from hri_gym.humans.timeline import check_frames, check_rate
 DATASET_FOLDERS: dict[str, str] = {"buetepage": "buetepage_data4", "thumm": "thumm_vicon"}
 DATASETS: tuple[str, ...] = tuple(DATASET_FOLDERS)
 
-#: Stream rate every loader resamples to (the thesis's camera), Hz.
-DEFAULT_RATE_HZ = 30.0
+#: Stream rate every loader resamples to: :data:`hri_gym.constants.SKELETON_RATE_HZ` (the old name).
+DEFAULT_RATE_HZ = SKELETON_RATE_HZ
 
 
 # --------------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ from typing import TextIO
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.datasets import Recording
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose
 from hri_gym.humans.source import ArrayHuman
@@ -67,7 +68,7 @@ class SkeletonStreamWriter:
         flush_every: lines between flushes to disk.
     """
 
-    def __init__(self, path: str | os.PathLike[str], rate_hz: float = 30.0, flush_every: int = 30) -> None:
+    def __init__(self, path: str | os.PathLike[str], rate_hz: float = SKELETON_RATE_HZ, flush_every: int = 30) -> None:
         rate_hz = check_rate(rate_hz, "rate_hz")  # what the loader would refuse
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -216,7 +217,7 @@ def load_skeleton_stream(path: str | os.PathLike[str]) -> SkeletonStream:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"skeleton stream file {p} does not exist")
-    rate = 30.0
+    rate = SKELETON_RATE_HZ
     times: list[float] = []
     rows: list[np.ndarray] = []
     covered: list[bool] = []

@@ -34,6 +34,7 @@ from urllib.parse import parse_qs
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.live.camera import (
     CameraPose,
     FrameSource,
@@ -90,7 +91,7 @@ class LiveHuman(HumanSource):
         latest_frame: the last :class:`SkeletonFrame` processed in-process (None when subscribed).
     """
 
-    rate_hz = 30.0
+    rate_hz = SKELETON_RATE_HZ
 
     def __init__(
         self,

@@ -17,6 +17,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask
 
 __all__ = [
@@ -34,8 +35,8 @@ __all__ = [
 DEFAULT_HISTORY_LENGTH = 50
 #: Frames a predictor forecasts (the thesis: 50 frames, about 1.67 s at 30 Hz).
 DEFAULT_HORIZON = 50
-#: Camera stream rate, Hz.
-DEFAULT_RATE_HZ = 30.0
+#: Camera stream rate, Hz: :data:`hri_gym.constants.SKELETON_RATE_HZ` (the old name).
+DEFAULT_RATE_HZ = SKELETON_RATE_HZ
 
 
 def _check_rate(rate_hz: float, name: str = "rate_hz") -> float:

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import SKELETON_RATE_HZ
+
 #: Side signs of the arms: the person's left is ``+left`` in the body frame.
 from hri_gym.humans.procedural.body import (
     GAIT_SPEED,
@@ -273,7 +275,7 @@ class MotionPlan:
         if advance:
             self.time += move + hold + back
 
-    def render(self, rate_hz: float = 30.0) -> Motion:
+    def render(self, rate_hz: float = SKELETON_RATE_HZ) -> Motion:
         """Sample the plan at ``rate_hz`` from 0 through :attr:`time` (the last frame at or just
         after it, so every phase ends within the frames)."""
         shape = self.shape

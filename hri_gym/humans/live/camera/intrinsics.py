@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.validation import positive
+
 SESSION_SUFFIXES = (".db3", ".bag")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".webm")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
@@ -39,16 +41,6 @@ class CalibrationError(ValueError):
 # --------------------------------------------------------------------------------------------
 
 
-def _positive(value: Any, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number; got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be positive and finite; got {value!r}")
-    return v
-
-
 @dataclass(frozen=True)
 class Intrinsics:
     """Pinhole intrinsics of the colour image (the depth image is aligned to it).
@@ -74,7 +66,7 @@ class Intrinsics:
                 raise ValueError(f"Intrinsics.{name} must be a positive integer (pixels); got {value!r}")
             object.__setattr__(self, name, int(value))
         for name in ("fx", "fy"):
-            object.__setattr__(self, name, _positive(getattr(self, name), f"Intrinsics.{name}"))
+            object.__setattr__(self, name, positive(getattr(self, name), f"Intrinsics.{name}"))
         for name in ("cx", "cy"):
             v = float(getattr(self, name))
             if not math.isfinite(v):
@@ -84,7 +76,7 @@ class Intrinsics:
     @classmethod
     def from_fov(cls, width: int, height: int, hfov_deg: float) -> Intrinsics:
         """Square pixels, principal point at the centre, horizontal field of view in degrees."""
-        f = 0.5 * width / math.tan(math.radians(_positive(hfov_deg, "hfov_deg")) / 2)
+        f = 0.5 * width / math.tan(math.radians(positive(hfov_deg, "hfov_deg")) / 2)
         return cls(width, height, f, f, (width - 1) / 2, (height - 1) / 2)
 
     @classmethod

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -23,9 +22,9 @@ from hri_gym.humans.live.camera.intrinsics import (
     CameraError,
     CameraFrame,
     Intrinsics,
-    _positive,
     depth_to_metres,
 )
+from hri_gym.validation import natural_key, positive
 
 # --------------------------------------------------------------------------------------------
 # Sources
@@ -112,7 +111,7 @@ class ArrayCamera(FrameSource):
             depths = [depths]
         if len(depths) not in (1, len(colors)):
             raise ValueError(f"ArrayCamera got {len(colors)} colour images and {len(depths)} depth images")
-        self.rate_hz = _positive(rate_hz, "rate_hz")
+        self.rate_hz = positive(rate_hz, "rate_hz")
         if times is not None and len(times) != len(colors):
             raise ValueError(f"ArrayCamera got {len(colors)} colour images and {len(times)} times")
         self._colors = [np.ascontiguousarray(c) for c in colors]
@@ -156,8 +155,8 @@ class ArrayCamera(FrameSource):
         return CameraFrame(self._colors[i], depth, t, k)
 
 
-def _natural_key(path: Path) -> list[Any]:
-    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", path.name)]
+def _by_name(path: Path) -> list[int | str]:
+    return natural_key(path.name)
 
 
 class FolderCamera(FrameSource):
@@ -181,17 +180,17 @@ class FolderCamera(FrameSource):
         try:
             meta = json.loads(meta_path.read_text())
             self.intrinsics = Intrinsics.from_dict(meta)
-            self.rate_hz = _positive(meta.get("rate_hz", 30.0), "rate_hz")
+            self.rate_hz = positive(meta.get("rate_hz", 30.0), "rate_hz")
             lo, hi = RATE_RANGE_HZ
             if not lo <= self.rate_hz <= hi:
                 raise ValueError(f"rate_hz must be within {lo:g}-{hi:g} Hz; got {self.rate_hz:g}")
-            self.depth_scale = _positive(meta.get("depth_scale", 0.001), "depth_scale")
+            self.depth_scale = positive(meta.get("depth_scale", 0.001), "depth_scale")
         except (ValueError, TypeError, AttributeError) as err:
             raise CameraError(f"{meta_path}: {err}") from None
         self.folder = root
         images = sorted(
             (p for p in root.iterdir() if p.name.startswith("color") and p.suffix.lower() in IMAGE_SUFFIXES),
-            key=_natural_key,
+            key=_by_name,
         )
         videos = sorted(p for p in root.iterdir() if p.name.startswith("color") and p.suffix.lower() in VIDEO_SUFFIXES)
         if images:
@@ -220,7 +219,7 @@ class FolderCamera(FrameSource):
         else:
             self._depth_files = sorted(
                 (p for p in root.iterdir() if p.name.startswith("depth") and p.suffix.lower() in (".npy", ".png")),
-                key=_natural_key,
+                key=_by_name,
             )
             n_depth = len(self._depth_files)
         if n_depth == 0:

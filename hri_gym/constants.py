@@ -1,0 +1,29 @@
+"""The numbers every layer shares, defined once (DESIGN.md, "Conventions").
+
+Plain data only: every part of the package (humans, robot, safety, envs, metrics, benchmarks)
+may import it without pulling in anything else.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Final
+
+__all__ = ["DEEP", "DEFAULT_D_SAFE", "N_ARM", "REGIONS", "SKELETON_RATE_HZ"]
+
+#: Joints of the Panda's arm (the fingers not counted): the size of a joint-velocity command.
+N_ARM: Final = 7
+
+#: The three safety regions of the human body, each with its own safe distance, in the order
+#: every per-region array uses.
+REGIONS: Final[tuple[str, ...]] = ("arms", "torso", "head")
+
+#: Default safe distance (m) per region: the thesis's test 8 (arms 0.4, torso 0.5, head 0.6).
+DEFAULT_D_SAFE: Final = MappingProxyType({"arms": 0.4, "torso": 0.5, "head": 0.6})
+
+#: Rate (Hz) of the human skeleton stream: the thesis's camera; every loader resamples to it
+#: and every scripted person is rendered at it.
+SKELETON_RATE_HZ: Final = 30.0
+
+#: Depth (m) inside a safe distance from which time counts as "deep" (an intrusion).
+DEEP: Final = 0.02

@@ -1,0 +1,52 @@
+"""Small argument checks shared across the package: numbers, sort keys and "did you mean" hints.
+
+Each raises ``ValueError`` with a message naming the argument and what it got.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Iterable
+from typing import Any
+
+__all__ = ["did_you_mean", "finite", "natural_key", "positive"]
+
+
+def finite(value: Any, name: str) -> float:
+    """``value`` as a finite float, or ``ValueError`` naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number; got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite; got {value!r}")
+    return v
+
+
+def positive(value: Any, name: str) -> float:
+    """``value`` as a positive, finite float, or ``ValueError`` naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number; got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be positive and finite; got {value!r}")
+    return v
+
+
+def natural_key(text: str) -> list[int | str]:
+    """Sort key that orders embedded numbers by value: ``"rec_2" < "rec_10"``."""
+    return [int(s) if s.isdigit() else s for s in re.split(r"(\d+)", text)]
+
+
+def did_you_mean(name: str, options: Iterable[str], *, n: int = 1, cutoff: float = 0.6,
+                 parens: bool = True) -> str:
+    """A hint for a mistyped ``name``: ``" (did you mean 'x'?)"`` (``parens``) or
+    ``"; did you mean 'x', 'y'?"``, or ``""`` when nothing in ``options`` is close."""
+    close = difflib.get_close_matches(str(name), list(options), n=n, cutoff=cutoff)
+    if not close:
+        return ""
+    text = f"did you mean {', '.join(repr(c) for c in close)}?"
+    return f" ({text})" if parens else f"; {text}"
