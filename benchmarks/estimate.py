@@ -23,7 +23,8 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-from benchmarks.spec import VAE_PREDICTORS, episode_specs, experiment_names, resolve
+from benchmarks.spec import episode_specs, experiment_names, resolve
+from hri_gym.humans.prediction.registry import VAE_PREDICTORS
 
 
 def cost_class(spec: dict[str, Any]) -> tuple[str, bool, bool, bool]:

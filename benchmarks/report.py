@@ -1,17 +1,20 @@
-"""Tables, CSV, Markdown and figures of a benchmark run (from the per-episode results)."""
+"""Tables, CSV, Markdown and figures of a benchmark run, from the per-episode results as pandas
+DataFrames: :func:`episode_frame` (one row per episode, also what :func:`benchmarks.load_results`
+returns), :func:`summarize` (mean, std and count per condition: a ``groupby``) and the Markdown
+and terminal tables written from the summary frame."""
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import platform
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from benchmarks.episode_metrics import COMPUTE_COLUMNS, REGIONS
 
@@ -31,6 +34,8 @@ SPEC_COLUMNS = (
     "method",
     "perception",
 )
+#: Columns of an episode row that are neither configuration nor a metric.
+_NOT_METRICS = ("status", "error", "key", "d_safe", "stop_reasons")
 #: Speed-aware safety columns every table shows (benchmarks/episode_metrics.py).
 SPEED_COLUMNS = ("time_inside_moving_any", "moving_contact_steps", "closing_speed_max_inside")
 #: Forecast error columns (rows with a predictor), in their own table.
@@ -38,41 +43,44 @@ FORECAST_COLUMNS = ("forecast_ade", "forecast_err_0.5s", "forecast_err_1s", "for
 REGION_COLOURS = {"arms": "tab:blue", "torso": "tab:orange", "head": "tab:red"}
 
 
-def episode_rows(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One flat row per episode: its configuration, status, error and metrics."""
-    rows = []
-    for r in results:
-        s = r["spec"]
-        row: dict[str, Any] = {k: s.get(k) for k in SPEC_COLUMNS}
-        row["entities"] = "+".join(s["entities"])
-        row["people"] = s.get("people", "scripted")
-        row["method"] = s.get("method", "vfi")
-        perception = s.get("perception")
-        row["perception"] = (
-            "" if perception is None
-            else "calibrated" + "".join(f" {k}={v}" for k, v in sorted(perception.items()) if k != "calibration")
-        )
-        d = r.get("d_safe") or s.get("d_safe") or {}
-        row["d_safe"] = "/".join(f"{d.get(k, 0):g}" for k in REGIONS)
-        row["status"] = r["status"]
-        row["error"] = r.get("error", "")
-        row["wall_s"] = round(float(r.get("wall_s", 0.0)), 3)
-        row.update(r.get("metrics", {}))
-        row["key"] = r["key"]
-        rows.append(row)
-    return rows
+def episode_row(r: Mapping[str, Any]) -> dict[str, Any]:
+    """One episode result as a flat row: its configuration, status, error and metrics."""
+    s = r["spec"]
+    row: dict[str, Any] = {k: s.get(k) for k in SPEC_COLUMNS}
+    row["entities"] = "+".join(s["entities"])
+    row["people"] = s.get("people", "scripted")
+    row["method"] = s.get("method", "vfi")
+    perception = s.get("perception")
+    row["perception"] = (
+        "" if perception is None
+        else "calibrated" + "".join(f" {k}={v}" for k, v in sorted(perception.items()) if k != "calibration")
+    )
+    d = r.get("d_safe") or s.get("d_safe") or {}
+    row["d_safe"] = "/".join(f"{d.get(k, 0):g}" for k in REGIONS)
+    row["status"] = r["status"]
+    row["error"] = r.get("error", "")
+    row["wall_s"] = round(float(r.get("wall_s", 0.0)), 3)
+    row.update(r.get("metrics", {}))
+    row["key"] = r["key"]
+    return row
 
 
-def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    keys: list[str] = []
-    for row in rows:
-        keys += [k for k in row if k not in keys]
+def episode_frame(results: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
+    """One row per episode (:func:`episode_row`); the columns in first-seen order. The values keep
+    their Python types (``object`` columns), so the CSV and the summary see exactly what the
+    episodes stored; a metric an episode lacks is NaN."""
+    return pd.DataFrame([episode_row(r) for r in results], dtype=object)
+
+
+def metric_columns(frame: pd.DataFrame) -> list[str]:
+    """The metric columns of an episode frame (neither configuration nor bookkeeping)."""
+    return [c for c in frame.columns if c not in SPEC_COLUMNS and c not in _NOT_METRICS]
+
+
+def write_csv(path: Path, frame: pd.DataFrame) -> None:
+    """``frame`` as CSV, atomically: floats to 9 decimals (``repr``), NaN and None empty."""
     tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for row in rows:
-            w.writerow({k: _csv_value(row.get(k)) for k in keys})
+    frame.map(_csv_value).to_csv(tmp, index=False, lineterminator="\r\n")
     os.replace(tmp, path)
 
 
@@ -82,32 +90,28 @@ def _csv_value(v: Any) -> Any:
     return "" if v is None else v
 
 
-def summarize(rows: list[dict[str, Any]], columns: Sequence[str]) -> list[dict[str, Any]]:
-    """Per (experiment, condition), in first-seen order: n ok / failed, mean and std of ``columns``."""
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for row in rows:
-        groups.setdefault((row["experiment"], row["condition"]), []).append(row)
+def _numbers(values: pd.Series) -> np.ndarray:
+    """The finite numbers (bools count) of an object column; text and missing values dropped."""
+    vals = np.array([float(v) for v in values if isinstance(v, (int, float))], dtype=float)
+    return vals[np.isfinite(vals)]
+
+
+def summarize(frame: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
+    """Per (experiment, condition), in first-seen order: ``n`` ok and ``failed`` episodes, and the
+    mean, std (ddof 1; 0 for one value) and count of each of ``columns`` over the ok episodes."""
     out = []
-    for (exp, cond), members in groups.items():
-        ok = [m for m in members if m["status"] == "ok"]
-        s: dict[str, Any] = {
-            "experiment": exp,
-            "condition": cond,
-            "n": len(ok),
-            "failed": len(members) - len(ok),
-        }
+    for (exp, cond), members in frame.groupby(["experiment", "condition"], sort=False):
+        ok = members[members["status"] == "ok"]
+        s: dict[str, Any] = {"experiment": exp, "condition": cond, "n": len(ok), "failed": len(members) - len(ok)}
         for c in columns:
-            vals = np.array(
-                [float(m[c]) for m in ok if isinstance(m.get(c), (int, float))], dtype=float
-            )
-            vals = vals[np.isfinite(vals)]
+            vals = _numbers(ok[c]) if c in ok else np.zeros(0)
             s[f"{c}_mean"] = float(vals.mean()) if len(vals) else float("nan")
             s[f"{c}_std"] = (
                 float(vals.std(ddof=1)) if len(vals) > 1 else (0.0 if len(vals) else float("nan"))
             )
             s[f"{c}_n"] = len(vals)
         out.append(s)
-    return out
+    return pd.DataFrame(out, dtype=object)
 
 
 def _fmt(mean: float, std: float) -> str:
@@ -121,49 +125,55 @@ def _fmt(mean: float, std: float) -> str:
     )
 
 
-def table(summary: list[dict[str, Any]], columns: Sequence[str], markdown: bool) -> str:
-    """A text (terminal) or Markdown table of mean ± std per condition."""
-    header = ["condition", "n", *columns]
-    body = []
-    for s in summary:
-        n = f"{s['n']}" + (f" ({s['failed']} failed)" if s["failed"] else "")
-        body.append([s["condition"], n, *[_fmt(s[f"{c}_mean"], s[f"{c}_std"]) for c in columns]])
-    if markdown:
-        lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-        lines += ["| " + " | ".join(r) + " |" for r in body]
-        return "\n".join(lines)
-    widths = [max(len(str(x)) for x in col) for col in zip(header, *body, strict=False)]
-    lines = [
-        "  ".join(
-            str(h).rjust(w) if i else str(h).ljust(w)
-            for i, (h, w) in enumerate(zip(header, widths, strict=True))
-        )
-    ]
-    lines.append("  ".join("-" * w for w in widths))
-    for r in body:
-        lines.append(
-            "  ".join(
-                str(x).rjust(w) if i else str(x).ljust(w)
-                for i, (x, w) in enumerate(zip(r, widths, strict=True))
-            )
-        )
+def cells(summary: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
+    """The summary as table cells: condition, n (and failed), ``mean ± std`` of each column."""
+    n = [f"{k}" + (f" ({f} failed)" if f else "") for k, f in zip(summary["n"], summary["failed"], strict=True)]
+    body = {"condition": list(summary["condition"]), "n": n}
+    for c in columns:
+        body[c] = [_fmt(m, s) for m, s in zip(summary[f"{c}_mean"], summary[f"{c}_std"], strict=True)]
+    return pd.DataFrame(body, columns=["condition", "n", *columns])
+
+
+def markdown_table(frame: pd.DataFrame) -> str:
+    """A frame of strings as a GitHub Markdown table."""
+    lines = ["| " + " | ".join(map(str, frame.columns)) + " |", "|" + "|".join("---" for _ in frame.columns) + "|"]
+    lines += ["| " + " | ".join(map(str, row)) + " |" for row in frame.itertuples(index=False)]
     return "\n".join(lines)
 
 
-def stop_reasons_by_condition(rows: Sequence[dict[str, Any]]) -> dict[str, str]:
+def text_table(frame: pd.DataFrame) -> str:
+    """A frame of strings as aligned terminal text (the first column left, the others right)."""
+    header = [str(h) for h in frame.columns]
+    body = [[str(x) for x in row] for row in frame.itertuples(index=False)]
+    widths = [max(len(x) for x in col) for col in zip(header, *body, strict=False)]
+
+    def line(items: list[str]) -> str:
+        return "  ".join(x.rjust(w) if i else x.ljust(w) for i, (x, w) in enumerate(zip(items, widths, strict=True)))
+
+    return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(r) for r in body)])
+
+
+def table(summary: pd.DataFrame, columns: Sequence[str], markdown: bool) -> str:
+    """A text (terminal) or Markdown table of mean ± std per condition."""
+    frame = cells(summary, columns)
+    return markdown_table(frame) if markdown else text_table(frame)
+
+
+def stop_reasons_by_condition(rows: Iterable[Mapping[str, Any]]) -> dict[str, str]:
     """Condition -> ``"reason:steps; ..."`` summed over its episodes (conditions without stops
     left out), from the rows' ``stop_reasons`` (``"reason:steps;..."``)."""
     out: dict[str, dict[str, int]] = {}
     for r in rows:
-        for item in filter(None, str(r.get("stop_reasons") or "").split(";")):
+        text = r.get("stop_reasons")
+        for item in filter(None, (text if isinstance(text, str) else "").split(";")):
             reason, _, steps = item.rpartition(":")
             counts = out.setdefault(r["condition"], {})
             counts[reason] = counts.get(reason, 0) + int(steps)
     return {c: "; ".join(f"{k}:{v}" for k, v in sorted(n.items())) for c, n in out.items()}
 
 
-def _durations(rows: Sequence[dict[str, Any]]) -> str:
-    found = sorted({float(r["duration"]) for r in rows})
+def _durations(frame: pd.DataFrame) -> str:
+    found = sorted({float(d) for d in frame["duration"]})
     if len(found) == 1:
         return f"{found[0]:g} s"
     return f"{found[0]:g}-{found[-1]:g} s (by condition)"
@@ -183,42 +193,31 @@ def write_all(
     notes: Sequence[str] = (),
 ) -> str:
     """Write ``episodes.csv``, ``summary.csv``, ``summary.md`` and the figures; return the terminal text."""
-    rows = episode_rows(results)
-    write_csv(out / "episodes.csv", rows)
+    frame = episode_frame(results)
+    write_csv(out / "episodes.csv", frame)
+    failed_total = int((frame["status"] != "ok").sum()) if len(frame) else 0
     md = [
         f"# hri-gym benchmark{' (quick)' if quick else ''}",
         "",
-        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}; {len(rows)} episodes, "
-        f"{sum(r['status'] != 'ok' for r in rows)} failed; this invocation took {elapsed:.0f} s (stored episodes are loaded, not rerun).",
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}; {len(frame)} episodes, "
+        f"{failed_total} failed; this invocation took {elapsed:.0f} s (stored episodes are loaded, not rerun).",
         "",
     ]
     md += [f"- {n}" for n in notes]
     md.append("")
     text = []
-    all_summary: list[dict[str, Any]] = []
+    summaries: list[pd.DataFrame] = []
     for exp in experiments:
-        erows = [r for r in rows if r["experiment"] == exp.name]
-        if not erows:
+        # Each experiment's own frame: its columns are the keys its episodes have.
+        erows = episode_frame(r for r in results if r["spec"].get("experiment") == exp.name)
+        if erows.empty:
             continue
-        metric_cols = [
-            k
-            for k in erows[0]
-            if k not in SPEC_COLUMNS
-            and k not in ("status", "error", "key", "d_safe", "stop_reasons")
-        ]
-        for r in erows[1:]:
-            metric_cols += [
-                k
-                for k in r
-                if k not in metric_cols
-                and k not in SPEC_COLUMNS
-                and k not in ("status", "error", "key", "d_safe", "stop_reasons")
-            ]
+        metric_cols = metric_columns(erows)
         summary = summarize(erows, metric_cols)
-        all_summary.extend(summary)
-        head = [c for c in exp.headline if any(c in r for r in erows)] or metric_cols[:6]
-        head += [c for c in SPEED_COLUMNS if c not in head and any(c in r for r in erows)]
-        seeds = sorted({r["seed"] for r in erows})
+        summaries.append(summary)
+        head = [c for c in exp.headline if c in erows.columns] or metric_cols[:6]
+        head += [c for c in SPEED_COLUMNS if c not in head and c in erows.columns]
+        seeds = sorted(set(erows["seed"]))
         text += [
             f"\n== {exp.name}: {exp.title} ({len(seeds)} seed(s)) ==",
             table(summary, head, markdown=False),
@@ -237,26 +236,28 @@ def write_all(
             table(summary, head, markdown=True),
             "",
         ]
-        forecast = [s for s in summary if np.isfinite(s.get("forecast_ade_mean", np.nan))]
-        if forecast:
-            md += [
-                "Forecast error of each predictor against the true future of the people it "
-                "saw (m; coverage: fraction of true joints within 2 sigma):",
-                "",
-                table(forecast, [c for c in FORECAST_COLUMNS if c in metric_cols], markdown=True),
-                "",
-            ]
+        if "forecast_ade_mean" in summary.columns:
+            forecast = summary[[np.isfinite(v) for v in summary["forecast_ade_mean"]]]
+            if len(forecast):
+                md += [
+                    "Forecast error of each predictor against the true future of the people it "
+                    "saw (m; coverage: fraction of true joints within 2 sigma):",
+                    "",
+                    table(forecast, [c for c in FORECAST_COLUMNS if c in metric_cols], markdown=True),
+                    "",
+                ]
         md += [
             "Compute (wall-clock, this machine):",
             "",
             table(summary, compute_cols, markdown=True),
             "",
         ]
-        reasons = stop_reasons_by_condition(erows)
+        records = erows.to_dict("records")
+        reasons = stop_reasons_by_condition(records)
         if reasons:
             md += ["Stop reasons (policy steps with the reason, summed over seeds):", ""]
             md += [f"- {cond}: {text}" for cond, text in reasons.items()] + [""]
-        failed = [r for r in erows if r["status"] != "ok"]
+        failed = [r for r in records if r["status"] != "ok"]
         if failed:
             md += (
                 ["Failed episodes:", ""]
@@ -265,14 +266,12 @@ def write_all(
             )
         if plots:
             try:
-                figs = make_plots(out / "plots", exp, results, summary, head)
+                figs = make_plots(out / "plots", exp, results, summary.to_dict("records"), head)
                 md += [f"![{p.stem}](plots/{p.name})" for p in figs] + [""]
             except Exception as err:  # a figure must not lose the tables
                 md += [f"(figures failed: {type(err).__name__}: {err})", ""]
-    scols: list[str] = []
-    for s in all_summary:
-        scols += [k for k in s if k not in scols]
-    write_csv(out / "summary.csv", [{k: s.get(k) for k in scols} for s in all_summary])
+    all_summary = pd.concat(summaries, ignore_index=True, sort=False) if summaries else pd.DataFrame()
+    write_csv(out / "summary.csv", all_summary)
     tmp = out / f"summary.md.tmp{os.getpid()}"
     tmp.write_text("\n".join(md) + "\n")
     os.replace(tmp, out / "summary.md")

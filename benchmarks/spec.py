@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from hri_gym.constants import REGIONS
+from hri_gym.humans.prediction.registry import PREDICTORS
 from hri_gym.safety.filter import ON_INFEASIBLE
 from hri_gym.validation import did_you_mean
 
@@ -47,9 +48,6 @@ EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 #: Bump when a change of the runner or the metrics makes stored episodes stale.
 SUITE_VERSION = 4
 
-PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae", "mlp", "zero_vel_sigma", "const_vel_sigma")
-#: Predictors that need the VAE's weights (the ``*_sigma`` ones borrow its sigma).
-VAE_PREDICTORS = ("vae", "zero_vel_sigma", "const_vel_sigma")
 PEOPLE = ("scripted", "recorded", "perceived")
 #: Keys of a condition's ``perception`` table, with their types.
 PERCEPTION_KEYS: dict[str, Any] = {

@@ -9,6 +9,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from hri_gym.humans.prediction.registry import PREDICTORS, canonical_name, make_predictor
+
 if TYPE_CHECKING:
     import gymnasium as gym
 
@@ -24,6 +26,17 @@ def _seed(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0 (Gymnasium seeds are non-negative); got {value}")
     return value
+
+
+def _predictor(text: str) -> str:
+    """A ``--predictor``: a name of the predictor registry (the bench's names), or an old alias."""
+    try:
+        name = canonical_name(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    if name != text:
+        print(f"hri-gym: note: --predictor {text} is now called {name}", file=sys.stderr)
+    return name
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -51,14 +64,16 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--d-safe", type=float, nargs=3, metavar=("ARMS", "TORSO", "HEAD"), default=None,
                      help="safe distances in metres (default: 0.4 0.5 0.6; 0 turns a region off for the filter)")
     run.add_argument("--filter", action="store_true", help="wrap the env in the VFI safety filter")
-    run.add_argument("--predictor", choices=["none", "zero", "constant", "mlp", "vae"], default="none",
-                     help="with --filter: forecast the person (zero or constant velocity, the shipped motion MLP, "
-                          "or the shipped VAE: needs the predict extra)")
+    run.add_argument("--predictor", type=_predictor, default="none",
+                     help="with --filter: forecast the person: " + ", ".join(PREDICTORS) + " (zero or constant "
+                          "velocity, the shipped motion MLP, the shipped VAE: needs the predict extra; the *_sigma "
+                          "ones borrow the VAE's sigma). The old spellings zero and constant still work")
     run.add_argument("--k-sigma", type=float, default=0.0, help="with --filter: K_sigma of eq. 5.31")
     run.add_argument("--eta-d", type=float, default=1.0, help="with --filter: VFI gain (1/s)")
     run.add_argument("--jacobians", type=int, choices=[1, 3], default=3, help="with --filter: rows per entity")
     run.add_argument("--entities", nargs="+", default=["ee"], help="with --filter: robot points kept away")
-    run.add_argument("--zeta", action="store_true", help="with --filter: use the person's velocity")
+    run.add_argument("--use-zeta", "--zeta", dest="use_zeta", action="store_true",
+                     help="with --filter: use the person's velocity (FilterConfig.use_zeta; --zeta is the old spelling)")
     # Validated by FilterConfig (one list of the options), reported as a clear error.
     run.add_argument("--on-infeasible", default="relax",
                      help="with --filter: when the QP has no solution, 'relax' the distance rows (default) or 'stop' (the thesis)")
@@ -137,25 +152,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _wrap_filter(env: gym.Env, args: argparse.Namespace) -> gym.Env:
-    from hri_gym.humans.prediction import (
-        ConstantVelocityPredictor,
-        MotionMLPPredictor,
-        ZeroVelocityPredictor,
-    )
     from hri_gym.safety import SafetyFilter
 
-    if args.predictor == "vae":
-        from hri_gym.humans.prediction import VAEPredictor
-
-        predictor = VAEPredictor.pretrained()
-    else:
-        predictors = {"none": None, "zero": ZeroVelocityPredictor, "constant": ConstantVelocityPredictor,
-                      "mlp": MotionMLPPredictor.pretrained}
-        make = predictors[args.predictor]
-        predictor = None if make is None else make()
+    predictor = make_predictor(args.predictor)
     return SafetyFilter(
         env, predictor=predictor, k_sigma=args.k_sigma, eta_d=args.eta_d,
-        jacobians=args.jacobians, entities=tuple(args.entities), zeta=args.zeta,
+        jacobians=args.jacobians, entities=tuple(args.entities), use_zeta=args.use_zeta,
         on_infeasible=args.on_infeasible, solver=args.solver,
     )
 

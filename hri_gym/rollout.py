@@ -1,8 +1,13 @@
-"""Run an episode with a policy and keep what it measured: per-step rows, frames, a summary."""
+"""Run an episode with a policy and keep what it measured: per-step rows, frames, a summary.
+
+:func:`run_episode` is the project's one episode loop: the ``hri-gym`` command and the benchmark
+suite (``benchmarks.episode``, with its own per-step row) both run it.
+"""
 
 from __future__ import annotations
 
 import csv
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,16 +49,19 @@ class EpisodeRecord:
     """What one episode measured.
 
     Attributes:
-        rows: one :func:`step_row` per step, the reset first.
+        rows: one row per step (:func:`step_row`, or the ``row`` given to :func:`run_episode`),
+            the reset first.
         frames: rendered RGB frames (when recording).
         summary: safety summary from the env's metrics.
         phases: the scripted person's named phases ``(name, start s, end s)``, if any.
+        step_wall: wall-clock seconds spent in ``env.step`` (the policy not counted).
     """
 
-    rows: list[dict[str, float]] = field(default_factory=list)
+    rows: list[dict[str, Any]] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
     summary: EpisodeSummary | None = None
     phases: list[tuple[str, float, float]] = field(default_factory=list)
+    step_wall: float = 0.0
 
     def column(self, name: str) -> np.ndarray:
         return np.array([row.get(name, np.nan) for row in self.rows])
@@ -76,18 +84,22 @@ def run_episode(
     seed: int | None = None,
     max_steps: int | None = None,
     render_every: int = 0,
+    row: Callable[[Mapping[str, Any]], dict[str, Any]] = step_row,
+    summarize: bool = True,
 ) -> EpisodeRecord:
     """Roll ``policy`` out in ``env`` until termination, truncation or ``max_steps``.
 
     Args:
         render_every: keep a frame every this many steps (0: no frames; needs
             ``render_mode="rgb_array"``).
+        row: what to keep of each step's ``info`` (default :func:`step_row`).
+        summarize: fill :attr:`EpisodeRecord.summary` from the env's metrics at the end.
     """
     record = EpisodeRecord()
     obs, info = env.reset(seed=seed)
     if hasattr(policy, "reset"):
         policy.reset()
-    record.rows.append(step_row(info))
+    record.rows.append(row(info))
     human = getattr(env.unwrapped, "human", None)
     source = getattr(human, "source", human)
     record.phases = list(getattr(source, "phases", []) or [])
@@ -95,14 +107,18 @@ def run_episode(
         record.frames.append(_frame(env))
     steps = 0
     while max_steps is None or steps < max_steps:
-        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        action = policy(obs, info)
+        t0 = time.perf_counter()
+        obs, _, terminated, truncated, info = env.step(action)
+        record.step_wall += time.perf_counter() - t0
         steps += 1
-        record.rows.append(step_row(info))
+        record.rows.append(row(info))
         if render_every and steps % render_every == 0:
             record.frames.append(_frame(env))
         if terminated or truncated:
             break
-    record.summary = env.unwrapped.metrics.summary()  # type: ignore[attr-defined]
+    if summarize:
+        record.summary = env.unwrapped.metrics.summary()  # type: ignore[attr-defined]
     return record
 
 

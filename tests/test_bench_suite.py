@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import suite
+from benchmarks import episode, suite
 from benchmarks.episode_metrics import COMPUTE_COLUMNS
 from benchmarks.spec import ExperimentError, experiment_names, load_experiment, resolve
 
@@ -118,14 +118,14 @@ def test_interrupted_run_resumes_cleanly(tiny: Path, tmp_path: Path, capsys) -> 
 def test_crashing_episode_is_reported_and_the_rest_finish(
     tiny: Path, tmp_path: Path, monkeypatch, capsys
 ) -> None:
-    real = suite._run_spec
+    real = episode._run_spec
 
     def flaky(spec):
         if spec["condition"] == "cv" and spec["seed"] == 1:
             raise RuntimeError("boom in the physics")
         return real(spec)
 
-    monkeypatch.setattr(suite, "_run_spec", flaky)
+    monkeypatch.setattr(episode, "_run_spec", flaky)
     out = tmp_path / "out"
     argv = [str(tiny), "--seeds", "2", "--out", str(out), "--workers", "1", "--no-plots"]
     assert suite.main(argv) == 1
@@ -137,7 +137,7 @@ def test_crashing_episode_is_reported_and_the_rest_finish(
     assert len(failed) == 1 and "boom" in failed[0]["error"]
     assert "1 failed" in (out / "summary.md").read_text()
     # A rerun retries only the failed episode.
-    monkeypatch.setattr(suite, "_run_spec", real)
+    monkeypatch.setattr(episode, "_run_spec", real)
     assert suite.main(argv) == 0
     assert "(3 stored, 1 to run)" in capsys.readouterr().err
 

@@ -1,4 +1,7 @@
+
 """The registered environments: API compliance, determinism, control, metrics, contacts, errors."""
+
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -22,11 +25,33 @@ def far_person() -> ArrayHuman:
     return ArrayHuman(walking_person(2.5, 2.5, 2.0))
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_registered_env_passes_env_checker(env_id):
+#: Every registered hri-gym environment (the registry, so a new version is checked too).
+REGISTERED = sorted(k for k in gym.registry if k.startswith("hri_gym/"))
+
+
+def test_the_registry_holds_the_known_envs():
+    assert set(ENV_IDS) <= set(REGISTERED)
+
+
+@pytest.mark.parametrize("env_id", REGISTERED)
+def test_registered_env_passes_gymnasium_env_checker(env_id):
     env = gym.make(env_id)
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
+
+
+@pytest.mark.parametrize("env_id", REGISTERED)
+def test_registered_env_passes_stable_baselines3_env_checker(env_id):
+    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_env_checker.check_env(env, warn=True, skip_render_check=True)  # raises on an API error
+    env.close()
+    # SB3 also warns about what may train badly; the one advice left is its general tip to
+    # scale actions to [-1, 1] (the envs take joint velocities in rad/s, the filter's units).
+    advice = [str(w.message) for w in caught if "symmetric and normalized Box action space" not in str(w.message)]
+    assert not advice, advice
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

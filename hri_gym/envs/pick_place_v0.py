@@ -236,7 +236,8 @@ class PickPlaceEnv(HRIEnv):
                 reward += 10.0
         elif self._carrying and not self._holding and on_source:
             self._carrying = False  # put back where it came from
-        self._dropped = self._floor in touching or cube[2] < 0.1
+        # A Python bool: `terminated` must be one (stable-baselines3's check_env rejects numpy.bool).
+        self._dropped = bool(self._floor in touching or cube[2] < 0.1)
         target = self.current_target()
         # Progress towards the current target, both distances to the same (possibly just
         # switched) target: a potential-based shaping, so a drop that ends the episode early

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -113,8 +114,8 @@ class SafetyFilter(ActionFilterWrapper):
         predictor: forecasts the person (zero-velocity, constant-velocity, or the VAE); None
             uses the current pose only.
         d_safe: safe distance per region (m); default the env's own.
-        k_sigma, eta_d, jacobians, entities, zeta: see :class:`FilterConfig`
-            (``zeta`` is ``use_zeta``).
+        k_sigma, eta_d, jacobians, entities, use_zeta: see :class:`FilterConfig`. The old
+            keyword ``zeta`` is still accepted for ``use_zeta``, with a ``DeprecationWarning``.
         **options: any other :class:`FilterConfig` field, e.g. ``on_infeasible="stop"`` (the
             thesis's behaviour when the QP has no solution; default ``"relax"``) or
             ``solver="daqp"``.
@@ -129,9 +130,16 @@ class SafetyFilter(ActionFilterWrapper):
         eta_d: float = 1.0,
         jacobians: int = 3,
         entities: tuple[str, ...] = ("ee",),
-        zeta: bool = False,
+        use_zeta: bool = False,
         **options: Any,
     ) -> None:
+        if "zeta" in options:
+            warnings.warn(
+                "SafetyFilter(zeta=...) is now use_zeta=... (FilterConfig's name)",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            use_zeta = bool(options.pop("zeta"))
         base: Any = env.unwrapped
         if not hasattr(base, "set_action_filter"):
             raise ValueError(
@@ -143,7 +151,7 @@ class SafetyFilter(ActionFilterWrapper):
             eta_d=eta_d,
             jacobians=jacobians,
             entities=tuple(entities),
-            use_zeta=zeta,
+            use_zeta=use_zeta,
             **options,
         )
         self.filter = VFIFilter(base.robot, config, predictor, dt=base.control_dt)

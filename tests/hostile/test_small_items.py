@@ -75,7 +75,7 @@ def test_registered_envs_still_make_with_rgb_array_and_none():
 _CTRL_C_SCRIPT = textwrap.dedent("""
     import sys
     sys.path[:0] = [{root!r}, {here!r}]
-    from benchmarks.suite import _execute_pool
+    from benchmarks.runner import _execute_pool
     from slow_jobs import sleep_job
 
     if __name__ == "__main__":
