@@ -1,17 +1,24 @@
-"""Baselines the VFI filter is compared with: classic reactive methods and RL agents."""
+"""Baselines the VFI filter is compared with: classic reactive methods and RL agents.
+
+Names: a per-tick controller is a ``*Controller`` (a :class:`~hri_gym.safety.tick.TickController`);
+the Gymnasium wrapper that runs it is named after the method (:class:`PotentialField`,
+:class:`SpeedSeparationMonitoring`, :class:`NoFilter`; their base :class:`ReactiveWrapper`).
+The old names ``PassThrough``, ``SeparationMonitor`` and ``ReactiveFilter`` still import.
+"""
 
 from baselines.methods import METHODS, check_method, wrap
-from baselines.no_filter import NoFilter, PassThrough
+from baselines.no_filter import NoFilter, PassThrough, PassThroughController
 from baselines.potential_field import (
     PotentialField,
     PotentialFieldConfig,
     PotentialFieldController,
     repulsion,
 )
-from baselines.reactive import ReactiveController
+from baselines.reactive import ReactiveController, ReactiveFilter, ReactiveWrapper
 from baselines.separation_monitoring import (
     SeparationConfig,
     SeparationMonitor,
+    SeparationMonitoringController,
     SpeedSeparationMonitoring,
 )
 from hri_gym.safety.reasons import PROTECTIVE_STOP
@@ -21,12 +28,16 @@ __all__ = [
     "PROTECTIVE_STOP",
     "NoFilter",
     "PassThrough",
+    "PassThroughController",
     "PotentialField",
     "PotentialFieldConfig",
     "PotentialFieldController",
     "ReactiveController",
+    "ReactiveFilter",
+    "ReactiveWrapper",
     "SeparationConfig",
     "SeparationMonitor",
+    "SeparationMonitoringController",
     "SpeedSeparationMonitoring",
     "check_method",
     "repulsion",

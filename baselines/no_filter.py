@@ -11,7 +11,7 @@ from hri_gym.safety.tick import TickReport
 from hri_gym.safety.wrapper import ActionFilterWrapper
 
 
-class PassThrough:
+class PassThroughController:
     """A tick controller that sends the nominal joint velocity as it is (never stops)."""
 
     def __init__(self) -> None:
@@ -29,4 +29,8 @@ class NoFilter(ActionFilterWrapper):
     ``info["safety_filter"]`` keys as the filters (nothing stopped, margins NaN)."""
 
     def __init__(self, env: gym.Env, **_: Any) -> None:
-        super().__init__(env, PassThrough())
+        super().__init__(env, PassThroughController())
+
+
+#: The old name of :class:`PassThroughController`.
+PassThrough = PassThroughController

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.reactive import ReactiveController, ReactiveFilter, dls_inverse
+from baselines.reactive import ReactiveController, ReactiveWrapper, dls_inverse
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
@@ -88,7 +88,7 @@ class PotentialFieldController(ReactiveController):
         return qd
 
 
-class PotentialField(ReactiveFilter):
+class PotentialField(ReactiveWrapper):
     """Wraps an hri-gym env so that every control tick adds the potential field's repulsion to
     the policy's command (same interface and ``info["safety_filter"]`` as
     :class:`~hri_gym.safety.SafetyFilter`; ``stopped`` only for bad input).

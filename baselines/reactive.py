@@ -58,7 +58,7 @@ def dls_inverse(jacobian: np.ndarray, velocity: np.ndarray, damping: float = 0.0
     return jacobian.T @ np.linalg.solve(a, velocity)
 
 
-class ReactiveFilter(ActionFilterWrapper):
+class ReactiveWrapper(ActionFilterWrapper):
     """Base of the baselines' wrappers: builds ``controller_class`` with a ``config_class``
     made from the keyword options, for the env's robot, safe distances and control period.
 
@@ -85,3 +85,7 @@ class ReactiveFilter(ActionFilterWrapper):
             config=self.config,
         )
         super().__init__(env, controller)
+
+
+#: The old name of :class:`ReactiveWrapper` (a wrapper, as every ``*Wrapper``; controllers are ``*Controller``).
+ReactiveFilter = ReactiveWrapper

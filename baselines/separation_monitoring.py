@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.reactive import ReactiveController, ReactiveFilter
+from baselines.reactive import ReactiveController, ReactiveWrapper
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
@@ -74,7 +74,7 @@ class SeparationConfig:
         return (-qb + math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa)
 
 
-class SeparationMonitor(ReactiveController):
+class SeparationMonitoringController(ReactiveController):
     """Per-tick speed and separation monitor (see :class:`SeparationConfig`)."""
 
     def __init__(
@@ -109,7 +109,7 @@ class SeparationMonitor(ReactiveController):
         return self.speed_scale * nominal
 
 
-class SpeedSeparationMonitoring(ReactiveFilter):
+class SpeedSeparationMonitoring(ReactiveWrapper):
     """Wraps an hri-gym env with a speed and separation monitor that runs every control tick
     (same interface and ``info["safety_filter"]`` as :class:`~hri_gym.safety.SafetyFilter`;
     its protective stops are reported as stops with reason ``"protective_stop"``).
@@ -121,5 +121,9 @@ class SpeedSeparationMonitoring(ReactiveFilter):
         **options: fields of :class:`SeparationConfig`.
     """
 
-    controller_class = SeparationMonitor
+    controller_class = SeparationMonitoringController
     config_class = SeparationConfig
+
+
+#: The old name of :class:`SeparationMonitoringController`.
+SeparationMonitor = SeparationMonitoringController

@@ -21,7 +21,7 @@ from baselines import (
     PotentialFieldConfig,
     PotentialFieldController,
     SeparationConfig,
-    SeparationMonitor,
+    SeparationMonitoringController,
     SpeedSeparationMonitoring,
     repulsion,
     wrap,
@@ -142,7 +142,7 @@ def test_protective_distance_and_allowed_speed_are_inverse() -> None:
 
 def test_separation_monitor_slows_then_stops_and_resumes_with_hysteresis() -> None:
     cfg = SeparationConfig()
-    ctl = SeparationMonitor(ROBOT, HEAD_ONLY, dt=1.0, config=cfg)
+    ctl = SeparationMonitoringController(ROBOT, HEAD_ONLY, dt=1.0, config=cfg)
     ctl.person.gate.max_jump = 10.0  # the person teleports between the test's distances
     v_nom = np.array([0.3, 0.0, 0.0])
     nominal = joint_velocity_for(v_nom)
@@ -221,7 +221,7 @@ def test_the_monitors_braking_assumption_holds_for_the_simulated_panda(direction
 # Shared behaviour: bad input stops, the interface matches the VFI filter's
 # ---------------------------------------------------------------------------------------------
 
-CONTROLLERS = [PotentialFieldController, SeparationMonitor]
+CONTROLLERS = [PotentialFieldController, SeparationMonitoringController]
 
 
 def guard_stop(ctl, q: np.ndarray, previous: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from people import STANDING
 
-from baselines import PotentialFieldController, SeparationMonitor
+from baselines import PotentialFieldController, SeparationMonitoringController
 from hri_gym.humans.skeleton import HEAD, N_JOINTS, HumanPose
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety import FilterConfig, GuardedController, VFIFilter, reasons, stop_command
@@ -25,7 +25,7 @@ MOVING = np.array([0.3, -0.2, 0.05, 0.4, -0.005, 0.6, -0.01])
 CONTROLLERS: dict[str, Callable[[], GuardedController]] = {
     "vfi": lambda: VFIFilter(ROBOT, FilterConfig(d_safe=D_SAFE), dt=DT),
     "potential_field": lambda: PotentialFieldController(ROBOT, D_SAFE, dt=DT),
-    "separation_monitoring": lambda: SeparationMonitor(ROBOT, D_SAFE, dt=DT),
+    "separation_monitoring": lambda: SeparationMonitoringController(ROBOT, D_SAFE, dt=DT),
 }
 
 
