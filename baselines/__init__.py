@@ -6,22 +6,23 @@ the Gymnasium wrapper that runs it is named after the method (:class:`PotentialF
 The old names ``PassThrough``, ``SeparationMonitor`` and ``ReactiveFilter`` still import.
 """
 
-from baselines.methods import METHODS, check_method, wrap
-from baselines.no_filter import NoFilter, PassThrough, PassThroughController
-from baselines.potential_field import (
+from hri_gym.safety.reasons import PROTECTIVE_STOP
+
+from .methods import METHODS, check_method, wrap
+from .no_filter import NoFilter, PassThrough, PassThroughController
+from .potential_field import (
     PotentialField,
     PotentialFieldConfig,
     PotentialFieldController,
     repulsion,
 )
-from baselines.reactive import ReactiveController, ReactiveFilter, ReactiveWrapper
-from baselines.separation_monitoring import (
+from .reactive import ReactiveController, ReactiveFilter, ReactiveWrapper
+from .separation_monitoring import (
     SeparationConfig,
     SeparationMonitor,
     SeparationMonitoringController,
     SpeedSeparationMonitoring,
 )
-from hri_gym.safety.reasons import PROTECTIVE_STOP
 
 __all__ = [
     "METHODS",

@@ -6,11 +6,12 @@ from typing import Any
 
 import gymnasium as gym
 
-from baselines.no_filter import NoFilter
-from baselines.potential_field import PotentialField
-from baselines.separation_monitoring import SpeedSeparationMonitoring
 from hri_gym.safety.wrapper import ActionFilterWrapper, SafetyFilter
 from hri_gym.validation import did_you_mean
+
+from .no_filter import NoFilter
+from .potential_field import PotentialField
+from .separation_monitoring import SpeedSeparationMonitoring
 
 #: name -> wrapper class; each takes ``(env, **options)`` and reports ``info["safety_filter"]``.
 METHODS: dict[str, type[ActionFilterWrapper]] = {

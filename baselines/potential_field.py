@@ -7,10 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.reactive import ReactiveController, ReactiveWrapper, dls_inverse
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
+
+from .reactive import ReactiveController, ReactiveWrapper, dls_inverse
 
 
 @dataclass(frozen=True)

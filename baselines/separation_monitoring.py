@@ -7,11 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.reactive import ReactiveController, ReactiveWrapper
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
 from hri_gym.safety.reasons import PROTECTIVE_STOP
+
+from .reactive import ReactiveController, ReactiveWrapper
 
 
 @dataclass(frozen=True)

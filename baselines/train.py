@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.rl import (
+from .rl import (
     ALGORITHMS,
     HYPERPARAMETERS,
     REGIMES,

@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> None:
             print("\nthe same scenes, perfect detector and noise-free depth:")
             print(format_table(measure_accuracy(args.accuracy, noise=False)))
         if args.pose2sim:
-            from benchmarks.live_pose2sim import report
+            from .live_pose2sim import report
 
             print(report(args.pose2sim))
         return

@@ -20,7 +20,7 @@ import argparse  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from benchmarks.bench_vae import times_ms  # noqa: E402
+from .bench_vae import times_ms  # noqa: E402
 
 #: Median wall time (ms) one update may take.
 BAR_MS = 1.0

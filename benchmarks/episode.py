@@ -13,8 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.spec import RECORDED_PREFIXES
 from hri_gym.humans.prediction.registry import make_predictor
+
+from . import baselines_module
+from .spec import RECORDED_PREFIXES
 
 #: Robot on a 0.8 m table, as in the thesis's lab (world z = 0 at the robot's base).
 TABLE_HEIGHT = 0.8
@@ -135,9 +137,8 @@ def is_pick_place(env_id: str) -> bool:
 
 def _agent_name(spec: dict[str, Any]) -> str:
     """``<task>-<agent>-<trained_with>``: the shipped policy file's stem."""
-    from baselines.rl import policy_path, task_of
-
-    return policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"]).stem
+    rl = baselines_module("rl")
+    return rl.policy_path(rl.task_of(spec["env"]), spec["agent"], spec["trained_with"]).stem
 
 
 def clip_available(name: str) -> bool:
@@ -154,10 +155,9 @@ def clip_available(name: str) -> bool:
 def agent_available(spec: dict[str, Any]) -> tuple[bool, str]:
     """Whether the shipped RL policy of ``spec`` is there and loads here, and why not."""
     try:
-        from baselines.rl import algorithm_class, policy_path, task_of
-
-        algorithm_class(spec["agent"])
-        path = policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"])
+        rl = baselines_module("rl")
+        rl.algorithm_class(spec["agent"])
+        path = rl.policy_path(rl.task_of(spec["env"]), spec["agent"], spec["trained_with"])
     except Exception as err:
         return False, f"{type(err).__name__}: {err}"
     if not path.is_file():
@@ -172,9 +172,8 @@ def _make_policy(spec: dict[str, Any], env: Any) -> Any:
         return GoToTarget()
     if spec["policy"] == "pick_place":
         return PickPlaceSequencer()
-    from baselines.rl import load_shipped, task_of
-
-    return load_shipped(task_of(spec["env"]), spec["agent"], spec["trained_with"], env=env)
+    rl = baselines_module("rl")
+    return rl.load_shipped(rl.task_of(spec["env"]), spec["agent"], spec["trained_with"], env=env)
 
 
 # -- one episode --------------------------------------------------------------------------------
@@ -204,10 +203,11 @@ def _run_spec(spec: dict[str, Any]) -> dict[str, Any]:
     import gymnasium as gym
 
     import hri_gym  # noqa: F401
-    from baselines.methods import wrap
-    from benchmarks.episode_metrics import Trajectory, compute, forecast_metrics
+    wrap = baselines_module("methods").wrap
     from hri_gym.humans.scripted import ScriptedHuman
     from hri_gym.rollout import run_episode
+
+    from .episode_metrics import Trajectory, compute, forecast_metrics
 
     if spec["scenario"].startswith(RECORDED_PREFIXES):
         from hri_gym.humans.recorded import RecordedHuman

@@ -23,8 +23,9 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-from benchmarks.spec import episode_specs, experiment_names, resolve
 from hri_gym.humans.prediction.registry import VAE_PREDICTORS
+
+from .spec import episode_specs, experiment_names, resolve
 
 
 def cost_class(spec: dict[str, Any]) -> tuple[str, bool, bool, bool]:

@@ -32,7 +32,7 @@ def filter_ticks(
     horizon: int, entities: tuple[str, ...], ticks: int = 1500
 ) -> tuple[float, float, float]:
     """Median and p99 tick time (us) and the stopped share, closed loop near a scripted person."""
-    from benchmarks.bench_filter import run
+    from .bench_filter import run
 
     times, stopped = run(entities, ticks, horizon=horizon)
     times = times[100:]
@@ -40,7 +40,7 @@ def filter_ticks(
 
 
 def run_perf(out: Path) -> int:
-    from benchmarks.report import machine
+    from .report import machine
 
     lines = [
         "# hri-gym performance benchmarks",

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.episode_metrics import COMPUTE_COLUMNS, REGIONS
+from .episode_metrics import COMPUTE_COLUMNS, REGIONS
 
 SPEC_COLUMNS = (
     "experiment",

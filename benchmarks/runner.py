@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from benchmarks.episode import run_spec
+from .episode import run_spec
 
 
 class _Progress:
@@ -151,15 +151,15 @@ def _execute_ray(
             kwargs["address"] = address
         else:
             kwargs["num_cpus"] = max(workers, 1)
-        # Workers import `benchmarks` from this checkout.
-        root = str(Path(__file__).resolve().parent.parent)
-        kwargs["runtime_env"] = {
-            "env_vars": {
-                "PYTHONPATH": os.pathsep.join(
-                    p for p in (root, os.environ.get("PYTHONPATH", "")) if p
-                )
+        if "." not in __package__:  # a checkout: workers import `benchmarks` from it
+            root = str(Path(__file__).resolve().parent.parent)
+            kwargs["runtime_env"] = {
+                "env_vars": {
+                    "PYTHONPATH": os.pathsep.join(
+                        p for p in (root, os.environ.get("PYTHONPATH", "")) if p
+                    )
+                }
             }
-        }
         ray.init(**kwargs)
         started = True
     try:

@@ -482,9 +482,10 @@ def _calibration_digest() -> str:
 
 def _agent_digest(env_id: str, settings: dict[str, Any]) -> str | None:
     """SHA-256 (first 16 hex digits) of the shipped policy a condition uses, None if absent."""
-    from baselines.rl import policy_path, task_of
+    from . import baselines_module
 
-    path = policy_path(task_of(env_id), settings["agent"], settings.get("trained_with", "none"))
+    rl = baselines_module("rl")
+    path = rl.policy_path(rl.task_of(env_id), settings["agent"], settings.get("trained_with", "none"))
     if not path.is_file():
         return None
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]

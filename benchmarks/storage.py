@@ -65,7 +65,7 @@ def load_results(folder: str | os.PathLike[str]) -> pd.DataFrame:
     """
     import pandas as pd
 
-    from benchmarks.report import episode_frame
+    from .report import episode_frame
 
     root = Path(folder)
     table = root / "episodes.csv"

@@ -25,7 +25,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.episode import (
+from hri_gym.humans.prediction.registry import VAE_PREDICTORS
+
+from .episode import (
     FORECAST_EVERY,
     TABLE_HEIGHT,
     TimedPredictor,
@@ -38,16 +40,15 @@ from benchmarks.episode import (
     score_forecasts,
     vae_available,
 )
-from benchmarks.runner import _Progress, execute
-from benchmarks.spec import (
+from .runner import _Progress, execute
+from .spec import (
     RECORDED_PREFIXES,
     ExperimentError,
     episode_specs,
     experiment_names,
     resolve,
 )
-from benchmarks.storage import check_writable, load_result, load_results, write_result
-from hri_gym.humans.prediction.registry import VAE_PREDICTORS
+from .storage import check_writable, load_result, load_results, write_result
 
 __all__ = [
     "DEFAULT_OUT",
@@ -146,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         parser.error("--workers must be >= 1")
     if args.experiment == "perf":
-        from benchmarks.perf import run_perf
+        from .perf import run_perf
 
         try:
             check_writable(args.out)
@@ -169,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
-    from benchmarks import report
+    from . import report
 
     t_start = time.perf_counter()
     out: Path = args.out

@@ -199,12 +199,24 @@ DELEGATED = {
 }
 
 
+def bundled(module: str) -> str:
+    """The import name of ``module`` of the ``benchmarks`` or ``baselines`` package that ships with
+    hri-gym: ``hri_gym.<module>`` in an installed wheel (which claims no generic top-level
+    names), ``<module>`` itself in a checkout (the repository's top-level folders)."""
+    import importlib.util
+
+    package = module.partition(".")[0]
+    if package in ("benchmarks", "baselines") and importlib.util.find_spec(f"hri_gym.{package}") is not None:
+        return f"hri_gym.{module}"
+    return module
+
+
 def _delegate(command: str, argv: list[str]) -> int:
     import importlib
 
     module_name, function, install = DELEGATED[command]
     try:
-        module = importlib.import_module(module_name)
+        module = importlib.import_module(bundled(module_name))
     except ImportError as err:
         print(f"hri-gym {command}: {err}; it needs the optional dependencies: {install}", file=sys.stderr)
         return 2

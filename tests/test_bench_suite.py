@@ -8,6 +8,7 @@ import importlib.util
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from benchmarks import episode, suite
@@ -97,6 +98,25 @@ def test_tiny_experiment_end_to_end_and_resume(tiny: Path, tmp_path: Path, capsy
     # Same seeds from scratch: the same numbers.
     assert suite.main([*argv, "--restart", "--no-plots"]) == 0
     assert _table(out) == first
+    # The run as a DataFrame: one row per episode, and the summary a groupby of it.
+    import pandas as pd
+
+    from benchmarks import load_results
+    from benchmarks.report import summarize
+
+    frame = load_results(out)
+    assert isinstance(frame, pd.DataFrame) and len(frame) == 4
+    assert list(frame.columns) == list(_rows(out)[0])
+    means = frame.groupby("condition", sort=False)["min_distance_head"].mean()
+    table = summarize(load_results(out), ["min_distance_head"]).set_index("condition")
+    np.testing.assert_allclose(table["min_distance_head_mean"].astype(float), means, rtol=1e-9)
+    assert list(table["n"]) == [2, 2]
+    # Without episodes.csv (interrupted before the tables), from the episode files: same rows.
+    (out / "episodes.csv").unlink()
+    again = load_results(out)
+    assert sorted(again["key"]) == sorted(frame["key"])
+    with pytest.raises(FileNotFoundError, match="no benchmark results"):
+        load_results(tmp_path / "nothing-here")
 
 
 def test_interrupted_run_resumes_cleanly(tiny: Path, tmp_path: Path, capsys) -> None:

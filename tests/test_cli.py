@@ -68,3 +68,21 @@ def test_data_list_and_a_recorded_episode(tmp_path, capsys):
 def test_options_without_a_command_run_the_main_job(tmp_path, capsys):
     assert main(["--seconds", "0.2", "--no-video", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "static_approach_stay_leave_seed0" / "distances.csv").is_file()
+
+
+def test_predictor_names_are_the_registry_s_and_the_old_ones_still_work(capsys):
+    from hri_gym.cli import _parser
+    from hri_gym.humans.prediction.registry import PREDICTORS
+
+    for name in PREDICTORS:
+        assert _parser().parse_args(["run", "--predictor", name]).predictor == name
+    args = _parser().parse_args(["run", "--predictor", "zero"])
+    assert args.predictor == "zero_velocity"
+    assert "--predictor zero is now called zero_velocity" in capsys.readouterr().err
+    assert _parser().parse_args(["run", "--predictor", "constant"]).predictor == "constant_velocity"
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["run", "--predictor", "zero_velocty"])
+    assert "did you mean 'zero_velocity'" in capsys.readouterr().err
+    # --zeta is the old spelling of --use-zeta.
+    assert _parser().parse_args(["run", "--zeta"]).use_zeta
+    assert _parser().parse_args(["run", "--use-zeta"]).use_zeta

@@ -21,7 +21,6 @@ JOINT_NAMES: tuple[str, ...] = (
     "right_hand",
 )
 N_JOINTS = len(JOINT_NAMES)
-JOINT_INDEX: dict[str, int] = {name: i for i, name in enumerate(JOINT_NAMES)}
 
 TORSO, NECK, HEAD, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_HAND, R_HAND = range(N_JOINTS)
 

@@ -23,14 +23,8 @@ ARM_JOINT_NAMES: tuple[str, ...] = tuple(f"joint{i}" for i in range(1, 8))
 ARM_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"act_joint{i}" for i in range(1, 8))
 """Names of the 7 joint velocity actuators (ctrl in rad/s)."""
 
-FINGER_JOINT_NAMES: tuple[str, ...] = ("finger_joint1", "finger_joint2")
-"""Names of the two finger slide joints (m, 0 closed .. 0.04 open, per finger)."""
-
 GRIPPER_ACTUATOR_NAME = "act_gripper"
 """Position actuator of the gripper: ctrl = each finger's travel in m (0 .. 0.04)."""
-
-GRIPPER_OPEN = 0.04
-"""Fully open finger travel in m (gap between the pads 0.08 m)."""
 
 QDD_MAX: np.ndarray = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 """Franka's published joint acceleration limits in rad/s^2, shape (7,): the MJCF cannot hold them."""
@@ -318,7 +312,3 @@ class RobotModel:
     def ee_position(self, q: npt.ArrayLike | None = None) -> np.ndarray:
         """World position of the TCP (``ee_site``) in m, shape (3,)."""
         return self.frame_position("ee", q)
-
-    def clip_to_limits(self, q: npt.ArrayLike) -> np.ndarray:
-        """``q`` (rad, (7,)) clipped into the position range, shape (7,)."""
-        return np.clip(self._validated(q), self.limits.q_min, self.limits.q_max)

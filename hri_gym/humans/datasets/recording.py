@@ -94,11 +94,6 @@ class Recording:
         """``(T,)`` capture times in seconds, starting at 0."""
         return np.arange(self.n_frames) / self.rate_hz
 
-    @property
-    def missing_fraction(self) -> float:
-        """Fraction of the ``T x 9`` joint samples that are missing."""
-        return float(1.0 - self.valid.mean())
-
 
 # --------------------------------------------------------------------------------------------
 # Resampling

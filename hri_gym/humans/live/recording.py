@@ -108,9 +108,6 @@ class SkeletonStreamWriter:
             self._file.flush()
         return True
 
-    def write_pose(self, pose: HumanPose, reason: str = "ok") -> bool:
-        return self.write(pose.time, pose.positions, pose.valid, pose.camera_covered, reason)
-
     def close(self) -> None:
         if self._file is not None:
             self._file.close()

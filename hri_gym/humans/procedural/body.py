@@ -94,11 +94,6 @@ class BodyShape:
         return cls(**values)
 
     @property
-    def arm_length(self) -> float:
-        """Shoulder to hand with the elbow straight."""
-        return self.upper_arm + self.forearm
-
-    @property
     def head_height(self) -> float:
         """Head point above the floor when standing upright."""
         return self.torso_height + self.torso_neck + self.neck_head
