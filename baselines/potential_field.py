@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,6 +9,7 @@ import numpy as np
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
+from hri_gym.validation import positive
 
 from .reactive import ReactiveController, ReactiveWrapper, dls_inverse
 
@@ -42,8 +42,7 @@ class PotentialFieldConfig:
     def __post_init__(self) -> None:
         for name in ("influence", "balance_speed", "max_speed", "damping"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"PotentialFieldConfig.{name} must be finite and > 0; got {value!r}")
+            positive(value, f"PotentialFieldConfig.{name}")
 
 
 def repulsion(

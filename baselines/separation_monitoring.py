@@ -11,6 +11,7 @@ from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
 from hri_gym.safety.reasons import PROTECTIVE_STOP
+from hri_gym.validation import positive
 
 from .reactive import ReactiveController, ReactiveWrapper
 
@@ -51,8 +52,7 @@ class SeparationConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"SeparationConfig.{name} must be finite and >= 0; got {value!r}")
-        if not (math.isfinite(self.deceleration) and self.deceleration > 0):
-            raise ValueError(f"SeparationConfig.deceleration must be > 0 m/s^2; got {self.deceleration!r}")
+        positive(self.deceleration, "SeparationConfig.deceleration", "m/s^2")
 
     def protective_distance(self, robot_speed: float) -> float:
         """``S_p`` (m) beyond the safe distance for a robot moving at ``robot_speed`` (m/s)."""

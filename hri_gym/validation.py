@@ -25,14 +25,14 @@ def finite(value: Any, name: str) -> float:
     return v
 
 
-def positive(value: Any, name: str) -> float:
-    """``value`` as a positive, finite float, or ``ValueError`` naming ``name``."""
+def positive(value: Any, name: str, unit: str = "") -> float:
+    """``value`` as a positive, finite float, or ``ValueError`` naming ``name`` (and ``unit``)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number; got {value!r}") from None
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be positive and finite; got {value!r}")
+        raise ValueError(f"{name} must be positive and finite{f' ({unit})' if unit else ''}; got {value!r}")
     return v
 
 

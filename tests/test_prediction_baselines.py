@@ -84,7 +84,7 @@ def test_prediction_value() -> None:
         ),
         (np.zeros((4, 9, 3)), np.full((4, 9, 3), -0.1), {}, r"sigma must be finite and >= 0"),
         (np.zeros((4, 9, 3)), np.full((4, 9, 3), np.inf), {}, r"sigma must be finite and >= 0"),
-        (np.zeros((4, 9, 3)), np.zeros((4, 9, 3)), {"rate_hz": 0.0}, r"rate_hz must be a positive"),
+        (np.zeros((4, 9, 3)), np.zeros((4, 9, 3)), {"rate_hz": 0.0}, r"rate_hz must be positive and finite \(Hz\)"),
         (
             np.zeros((4, 9, 3)),
             np.zeros((4, 9, 3)),

@@ -10,6 +10,7 @@ import numpy.typing as npt
 
 from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask, check_positions
+from hri_gym.validation import positive
 
 
 class HumanSource(ABC):
@@ -114,8 +115,7 @@ class ArrayHuman(HumanSource):
         loop: bool = False,
     ) -> None:
         self._set_frames(poses, mask)
-        if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"rate_hz must be a positive finite number; got {rate_hz!r}")
+        positive(rate_hz, "rate_hz", "Hz")
         self.rate_hz = float(rate_hz)
         self.loop = bool(loop)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +15,7 @@ from hri_gym.humans.skeleton import (
     masked_readonly,
 )
 from hri_gym.humans.timeline import check_frames, check_rate
+from hri_gym.validation import positive
 
 #: Data set keys (the first part of a clip name) and the folder each lives in under the data root.
 DATASET_FOLDERS: dict[str, str] = {"buetepage": "buetepage_data4", "thumm": "thumm_vicon"}
@@ -68,8 +68,7 @@ class Recording:
             raise ValueError(f"Recording.valid must have shape {pos.shape[:2]}; got {valid.shape}")
         if valid.dtype != bool:
             raise ValueError(f"Recording.valid must be boolean; got dtype {valid.dtype}")
-        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise ValueError(f"Recording.rate_hz must be positive and finite; got {self.rate_hz!r}")
+        positive(self.rate_hz, "Recording.rate_hz", "Hz")
         if int(self.skipped_lines) < 0:
             raise ValueError(f"Recording.skipped_lines must be >= 0; got {self.skipped_lines}")
         pos, valid = masked_readonly(pos, valid)

@@ -53,6 +53,7 @@ from hri_gym.humans.live.pose import (
 from hri_gym.humans.live.recording import SKELETON_STREAM_SUFFIX, SkeletonStreamHuman
 from hri_gym.humans.skeleton import N_JOINTS, HumanPose, check_positions
 from hri_gym.humans.source import HumanSource
+from hri_gym.validation import positive
 
 __all__ = ["DEFAULT_INITIAL_POSE", "LiveHuman", "is_live_name", "make_live_human"]
 
@@ -107,8 +108,7 @@ class LiveHuman(HumanSource):
     ) -> None:
         if (pipeline is None) == (subscriber is None):
             raise ValueError("LiveHuman needs exactly one of a pipeline or a subscriber")
-        if not (math.isfinite(timeout_s) and timeout_s > 0):
-            raise ValueError(f"timeout_s must be positive (s); got {timeout_s!r}")
+        positive(timeout_s, "timeout_s", "s")
         if clock == "auto":
             clock = "wall" if subscriber is not None or (pipeline is not None and pipeline.camera.live) else "stream"
         if clock not in ("stream", "wall"):

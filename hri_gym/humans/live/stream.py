@@ -46,6 +46,7 @@ import numpy as np
 from hri_gym.humans.live.camera import LIVE_INSTALL_HINT
 from hri_gym.humans.prediction.base import Prediction
 from hri_gym.humans.skeleton import N_JOINTS
+from hri_gym.validation import positive
 
 __all__ = [
     "DEFAULT_ADDRESS",
@@ -251,8 +252,7 @@ class PoseSubscriber:
 
     def __init__(self, address: str = DEFAULT_ADDRESS, timeout_s: float = 0.5,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        if not (math.isfinite(timeout_s) and timeout_s > 0):
-            raise ValueError(f"timeout_s must be positive; got {timeout_s!r}")
+        positive(timeout_s, "timeout_s", "s")
         zmq = _import_zmq()
         self._zmq = zmq
         self.address = normalise_address(address)

@@ -19,6 +19,7 @@ import numpy.typing as npt
 
 from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask
+from hri_gym.validation import positive
 
 __all__ = [
     "DEFAULT_HISTORY_LENGTH",
@@ -40,10 +41,7 @@ DEFAULT_RATE_HZ = SKELETON_RATE_HZ
 
 
 def _check_rate(rate_hz: float, name: str = "rate_hz") -> float:
-    rate = float(rate_hz)
-    if not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"{name} must be a positive finite number (Hz); got {rate_hz!r}")
-    return rate
+    return positive(rate_hz, name, "Hz")
 
 
 def _check_count(value: int, name: str, minimum: int = 1) -> int:

@@ -22,6 +22,7 @@ from hri_gym.humans.prediction.base import (
     _check_rate,
     prepare_history,
 )
+from hri_gym.validation import positive
 
 __all__ = ["DEFAULT_TAU_FRAMES", "TAU_GRID", "DampedVelocityPredictor", "damped_gain", "fit_tau"]
 
@@ -83,9 +84,7 @@ class DampedVelocityPredictor:
         *,
         history_length: int = DEFAULT_HISTORY_LENGTH,
     ) -> None:
-        tau = float(tau_frames)
-        if not (math.isfinite(tau) and tau > 0):
-            raise ValueError(f"tau_frames must be a positive finite number of frames; got {tau_frames!r}")
+        tau = positive(tau_frames, "tau_frames", "frames")
         self.tau_frames = tau
         self.horizon = _check_count(horizon, "horizon")
         self.rate_hz = _check_rate(rate_hz)

@@ -31,6 +31,8 @@ from typing import IO, Any, NamedTuple
 import torch
 from torch import nn
 
+from hri_gym.validation import positive
+
 __all__ = [
     "WEIGHTS_FORMAT",
     "PoseVAE",
@@ -96,8 +98,7 @@ class VAEConfig:
             object.__setattr__(self, name, tuple(int(s) for s in sizes))
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"VAEConfig.dropout must be in [0, 1); got {self.dropout!r}")
-        if not (math.isfinite(self.scale) and self.scale > 0):
-            raise ValueError(f"VAEConfig.scale must be positive; got {self.scale!r}")
+        positive(self.scale, "VAEConfig.scale")
 
     @classmethod
     def limbs(cls, **changes: Any) -> VAEConfig:

@@ -20,6 +20,7 @@ from hri_gym.humans.skeleton import (
     R_SHOULDER,
     TORSO,
 )
+from hri_gym.validation import positive
 
 #: Side signs of the arms: the person's left is ``+left`` in the body frame.
 
@@ -68,8 +69,7 @@ class BodyShape:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"BodyShape.{f.name} must be a number of metres; got {value!r}")
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"BodyShape.{f.name} must be positive and finite; got {value!r}")
+            positive(value, f"BodyShape.{f.name}")
             object.__setattr__(self, f.name, float(value))
         if self.hip_drop >= self.torso_height:
             raise ValueError(
