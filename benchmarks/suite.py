@@ -27,6 +27,7 @@ from typing import Any
 
 from hri_gym.humans.prediction.registry import VAE_PREDICTORS
 
+from . import report  # pandas: a missing bench extra fails here, before any episode runs
 from .episode import (
     FORECAST_EVERY,
     TABLE_HEIGHT,
@@ -170,8 +171,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
-    from . import report
-
     t_start = time.perf_counter()
     out: Path = args.out
     need_vae = any(

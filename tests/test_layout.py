@@ -1,0 +1,45 @@
+"""The code's shape: module sizes, and the wheel's package names (issue 17)."""
+
+import sys
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Modules allowed over the bar until issue 17's phase 2 splits them.
+OVERSIZE = {"hri_gym/geometry.py"}
+
+
+def test_no_module_of_the_package_is_over_600_lines() -> None:
+    big = {}
+    for path in sorted((ROOT / "hri_gym").rglob("*.py")):
+        name = path.relative_to(ROOT).as_posix()
+        n = len(path.read_text(encoding="utf-8").splitlines())
+        if n > 600 and name not in OVERSIZE:
+            big[name] = n
+    assert not big, big
+
+
+def test_the_wheel_claims_no_generic_top_level_names() -> None:
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["hatch"]["build"]["targets"]["wheel"]
+    assert config["sources"] == {"baselines": "hri_gym/baselines", "benchmarks": "hri_gym/benchmarks"}
+    assert set(config["packages"]) == {"hri_gym", "baselines", "benchmarks"}
+
+
+def test_the_cli_finds_the_bundled_packages_in_a_checkout() -> None:
+    from hri_gym.cli import bundled
+
+    # In this checkout the folders are top-level; an installed wheel has hri_gym.benchmarks.
+    assert bundled("benchmarks.suite") == "benchmarks.suite"
+    assert bundled("baselines.train") == "baselines.train"
+    assert bundled("hri_gym.humans.live.app") == "hri_gym.humans.live.app"
+
+
+def test_benchmarks_reach_the_baselines_in_either_layout() -> None:
+    import baselines.rl
+    from benchmarks import baselines_module
+
+    assert baselines_module("rl") is baselines.rl
