@@ -167,12 +167,35 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         print(f"hri-gym bench: error: {err}", file=sys.stderr)
         return 2
-    return run_suite(experiments, args)
+    return run_suite(
+        experiments,
+        args.out,
+        seeds=args.seeds,
+        quick=args.quick,
+        workers=args.workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        restart=args.restart,
+        plots=not args.no_plots,
+    )
 
 
-def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
+def run_suite(
+    experiments: list[Any],
+    out: Path,
+    *,
+    seeds: list[int] | None = None,
+    quick: bool = False,
+    workers: int = 1,
+    backend: str = "process",
+    ray_address: str | None = None,
+    restart: bool = False,
+    plots: bool = True,
+) -> int:
+    """Run ``experiments`` (:class:`benchmarks.spec.Experiment`) into ``out`` and write the tables;
+    ``seeds`` default to each experiment's (its quick seeds with ``quick``). Returns the exit status
+    (0 all episodes ok, 1 some failed, 2 a backend error, 130 interrupted)."""
     t_start = time.perf_counter()
-    out: Path = args.out
     need_vae = any(
         c.settings["predictor"] in VAE_PREDICTORS and c.settings["method"] == "vfi"
         for e in experiments
@@ -186,8 +209,8 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         )
     all_specs: list[dict[str, Any]] = []
     for exp in experiments:
-        seeds = args.seeds or list(range(exp.quick_seeds if args.quick else exp.seeds))
-        specs = episode_specs(exp, seeds, args.quick, series_seed=seeds[0])
+        exp_seeds = seeds or list(range(exp.quick_seeds if quick else exp.seeds))
+        specs = episode_specs(exp, exp_seeds, quick, series_seed=exp_seeds[0])
         if not vae_ok:
             specs = [s for s in specs if not (s["method"] == "vfi" and s["predictor"] in VAE_PREDICTORS)]
         all_specs.extend(specs)
@@ -225,7 +248,7 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
     results: dict[str, dict[str, Any]] = {}
     todo = []
     for spec in all_specs:
-        stored = None if args.restart else load_result(out, spec["key"])
+        stored = None if restart else load_result(out, spec["key"])
         if stored is not None and stored.get("status") == "ok":
             results[spec["key"]] = stored
         else:
@@ -234,7 +257,7 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         stale.unlink(missing_ok=True)  # left by an interrupted run
     print(
         f"{len(all_specs)} episodes ({len(results)} stored, {len(todo)} to run) with "
-        f"{args.workers} worker(s), backend {args.backend}; results in {out}",
+        f"{workers} worker(s), backend {backend}; results in {out}",
         file=sys.stderr,
     )
     progress = _Progress(len(all_specs), len(results))
@@ -245,7 +268,7 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         progress.update(result)
 
     try:
-        execute(todo, args.workers, args.backend, args.ray_address, on_result)
+        execute(todo, workers, backend, ray_address, on_result)
     except KeyboardInterrupt:
         progress.close()
         print(
@@ -264,9 +287,9 @@ def run_suite(experiments: list[Any], args: argparse.Namespace) -> int:
         out,
         experiments,
         ordered,
-        plots=not args.no_plots,
+        plots=plots,
         elapsed=time.perf_counter() - t_start,
-        quick=args.quick,
+        quick=quick,
         notes=([] if vae_ok else [f"VAE rows skipped: {why}"])
         + [f"RL rows {name} skipped: {why_not}" for name, why_not in skipped.items()]
         + ([f"rows of {len(missing_clips)} recorded clip(s) skipped: no data"] if missing_clips else []),
