@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from hri_gym.constants import DEFAULT_D_SAFE, REGIONS
 from hri_gym.humans.prediction.registry import PREDICTORS, canonical_name, make_predictor
 
 if TYPE_CHECKING:
@@ -62,7 +63,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--camera", default="overview", choices=["overview", "side", "top"])
     run.add_argument("--video-fps", type=float, default=25.0)
     run.add_argument("--d-safe", type=float, nargs=3, metavar=("ARMS", "TORSO", "HEAD"), default=None,
-                     help="safe distances in metres (default: 0.4 0.5 0.6; 0 turns a region off for the filter)")
+                     help="safe distances in metres (default: " + " ".join(f"{DEFAULT_D_SAFE[r]:g}" for r in REGIONS)
+                          + "; 0 turns a region off for the filter)")
     run.add_argument("--filter", action="store_true", help="wrap the env in the VFI safety filter")
     run.add_argument("--predictor", type=_predictor, default="none",
                      help="with --filter: forecast the person: " + ", ".join(PREDICTORS) + " (zero or constant "

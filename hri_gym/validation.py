@@ -1,4 +1,4 @@
-"""Small argument checks shared across the package: numbers, sort keys and "did you mean" hints.
+"""Small argument checks shared across the package: positive numbers, sort keys and "did you mean" hints.
 
 Each raises ``ValueError`` with a message naming the argument and what it got.
 """
@@ -11,18 +11,7 @@ import re
 from collections.abc import Iterable
 from typing import Any
 
-__all__ = ["did_you_mean", "finite", "natural_key", "positive"]
-
-
-def finite(value: Any, name: str) -> float:
-    """``value`` as a finite float, or ``ValueError`` naming ``name``."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number; got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite; got {value!r}")
-    return v
+__all__ = ["did_you_mean", "natural_key", "positive"]
 
 
 def positive(value: Any, name: str, unit: str = "") -> float:
