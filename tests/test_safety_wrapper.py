@@ -425,13 +425,15 @@ def test_stub_reset_info_does_not_carry_the_last_episode() -> None:
 def test_stub_configuration_reaches_the_filter() -> None:
     env = SafetyFilter(
         StubEnv(_camera()), d_safe={"head": 1.0}, k_sigma=0.5, eta_d=2.0, jacobians=1,
-        entities=("ee", "joint6"), zeta=True, max_jump=0.3, floor_height=0.1,
+        entities=("ee", "joint6"), use_zeta=True, max_jump=0.3, floor_height=0.1,
     )
     cfg = env.config
     assert dict(cfg.d_safe) == {"arms": 0.4, "torso": 0.5, "head": 1.0}  # merged with the env's
     assert (cfg.k_sigma, cfg.eta_d, cfg.jacobians, cfg.entities, cfg.use_zeta) == (0.5, 2.0, 1, ("ee", "joint6"), True)
     assert (cfg.max_jump, cfg.floor_height) == (0.3, 0.1)
     assert env.filter.dt == 0.002
+    with pytest.warns(DeprecationWarning, match="use_zeta"):  # the old keyword still works
+        assert SafetyFilter(StubEnv(_camera()), zeta=True).config.use_zeta
     with pytest.raises(TypeError):
         SafetyFilter(StubEnv(_camera()), no_such_option=1)
     with pytest.raises(ValueError):
