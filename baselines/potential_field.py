@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.reactive import ReactiveController, ReactiveFilter, dls_inverse
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
+from hri_gym.validation import positive
+
+from .reactive import ReactiveController, ReactiveWrapper, dls_inverse
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,7 @@ class PotentialFieldConfig:
     def __post_init__(self) -> None:
         for name in ("influence", "balance_speed", "max_speed", "damping"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"PotentialFieldConfig.{name} must be finite and > 0; got {value!r}")
+            positive(value, f"PotentialFieldConfig.{name}")
 
 
 def repulsion(
@@ -88,7 +88,7 @@ class PotentialFieldController(ReactiveController):
         return qd
 
 
-class PotentialField(ReactiveFilter):
+class PotentialField(ReactiveWrapper):
     """Wraps an hri-gym env so that every control tick adds the potential field's repulsion to
     the policy's command (same interface and ``info["safety_filter"]`` as
     :class:`~hri_gym.safety.SafetyFilter`; ``stopped`` only for bad input).

@@ -7,11 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.reactive import ReactiveController, ReactiveFilter
 from hri_gym.geometry import CriticalPoints
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import JointBounds
 from hri_gym.safety.reasons import PROTECTIVE_STOP
+from hri_gym.validation import positive
+
+from .reactive import ReactiveController, ReactiveWrapper
 
 
 @dataclass(frozen=True)
@@ -50,8 +52,7 @@ class SeparationConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"SeparationConfig.{name} must be finite and >= 0; got {value!r}")
-        if not (math.isfinite(self.deceleration) and self.deceleration > 0):
-            raise ValueError(f"SeparationConfig.deceleration must be > 0 m/s^2; got {self.deceleration!r}")
+        positive(self.deceleration, "SeparationConfig.deceleration", "m/s^2")
 
     def protective_distance(self, robot_speed: float) -> float:
         """``S_p`` (m) beyond the safe distance for a robot moving at ``robot_speed`` (m/s)."""
@@ -74,7 +75,7 @@ class SeparationConfig:
         return (-qb + math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa)
 
 
-class SeparationMonitor(ReactiveController):
+class SeparationMonitoringController(ReactiveController):
     """Per-tick speed and separation monitor (see :class:`SeparationConfig`)."""
 
     def __init__(
@@ -109,7 +110,7 @@ class SeparationMonitor(ReactiveController):
         return self.speed_scale * nominal
 
 
-class SpeedSeparationMonitoring(ReactiveFilter):
+class SpeedSeparationMonitoring(ReactiveWrapper):
     """Wraps an hri-gym env with a speed and separation monitor that runs every control tick
     (same interface and ``info["safety_filter"]`` as :class:`~hri_gym.safety.SafetyFilter`;
     its protective stops are reported as stops with reason ``"protective_stop"``).
@@ -121,5 +122,9 @@ class SpeedSeparationMonitoring(ReactiveFilter):
         **options: fields of :class:`SeparationConfig`.
     """
 
-    controller_class = SeparationMonitor
+    controller_class = SeparationMonitoringController
     config_class = SeparationConfig
+
+
+#: The old name of :class:`SeparationMonitoringController`.
+SeparationMonitor = SeparationMonitoringController

@@ -39,15 +39,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hri_gym.constants import REGIONS
+from hri_gym.humans.prediction.registry import PREDICTORS
 from hri_gym.safety.filter import ON_INFEASIBLE
+from hri_gym.validation import did_you_mean
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 #: Bump when a change of the runner or the metrics makes stored episodes stale.
 SUITE_VERSION = 4
 
-PREDICTORS = ("none", "zero_velocity", "constant_velocity", "vae", "mlp", "zero_vel_sigma", "const_vel_sigma")
-#: Predictors that need the VAE's weights (the ``*_sigma`` ones borrow its sigma).
-VAE_PREDICTORS = ("vae", "zero_vel_sigma", "const_vel_sigma")
 PEOPLE = ("scripted", "recorded", "perceived")
 #: Keys of a condition's ``perception`` table, with their types.
 PERCEPTION_KEYS: dict[str, Any] = {
@@ -61,7 +61,6 @@ POLICIES = ("go_to_target", "pick_place", "agent")
 METHOD_NAMES = ("vfi", "none", "potential_field", "separation_monitoring")
 AGENTS = ("sac", "ppo")
 TRAINED_WITH = ("none", "vfi")
-REGIONS = ("arms", "torso", "head")
 
 TOP_KEYS = {
     "title": str,
@@ -153,10 +152,7 @@ def _check_type(where: str, key: str, value: Any, kind: Any) -> None:
 def _check_keys(where: str, data: dict[str, Any], allowed: dict[str, Any]) -> None:
     for key, value in data.items():
         if key not in allowed:
-            import difflib
-
-            close = difflib.get_close_matches(key, list(allowed), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(key, allowed)
             raise ExperimentError(
                 f"{where}: unknown field {key!r}{hint}; allowed: {', '.join(allowed)}"
             )
@@ -395,10 +391,7 @@ def resolve(name: str, folder: Path = EXPERIMENTS_DIR) -> Experiment:
         return load_experiment(p)
     names = experiment_names(folder)
     if name not in names:
-        import difflib
-
-        close = difflib.get_close_matches(name, names, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(name, names)
         raise ExperimentError(
             f"unknown experiment {name!r}{hint}; choose from: {', '.join(names)}, all, perf"
         )
@@ -489,9 +482,10 @@ def _calibration_digest() -> str:
 
 def _agent_digest(env_id: str, settings: dict[str, Any]) -> str | None:
     """SHA-256 (first 16 hex digits) of the shipped policy a condition uses, None if absent."""
-    from baselines.rl import policy_path, task_of
+    from . import baselines_module
 
-    path = policy_path(task_of(env_id), settings["agent"], settings.get("trained_with", "none"))
+    rl = baselines_module("rl")
+    path = rl.policy_path(rl.task_of(env_id), settings["agent"], settings.get("trained_with", "none"))
     if not path.is_file():
         return None
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]

@@ -9,6 +9,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from hri_gym.constants import DEFAULT_D_SAFE, REGIONS
+from hri_gym.humans.prediction.registry import PREDICTORS, canonical_name, make_predictor
+
 if TYPE_CHECKING:
     import gymnasium as gym
 
@@ -24,6 +27,17 @@ def _seed(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0 (Gymnasium seeds are non-negative); got {value}")
     return value
+
+
+def _predictor(text: str) -> str:
+    """A ``--predictor``: a name of the predictor registry (the bench's names), or an old alias."""
+    try:
+        name = canonical_name(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    if name != text:
+        print(f"hri-gym: note: --predictor {text} is now called {name}", file=sys.stderr)
+    return name
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -49,16 +63,19 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--camera", default="overview", choices=["overview", "side", "top"])
     run.add_argument("--video-fps", type=float, default=25.0)
     run.add_argument("--d-safe", type=float, nargs=3, metavar=("ARMS", "TORSO", "HEAD"), default=None,
-                     help="safe distances in metres (default: 0.4 0.5 0.6; 0 turns a region off for the filter)")
+                     help="safe distances in metres (default: " + " ".join(f"{DEFAULT_D_SAFE[r]:g}" for r in REGIONS)
+                          + "; 0 turns a region off for the filter)")
     run.add_argument("--filter", action="store_true", help="wrap the env in the VFI safety filter")
-    run.add_argument("--predictor", choices=["none", "zero", "constant", "mlp", "vae"], default="none",
-                     help="with --filter: forecast the person (zero or constant velocity, the shipped motion MLP, "
-                          "or the shipped VAE: needs the predict extra)")
+    run.add_argument("--predictor", type=_predictor, default="none",
+                     help="with --filter: forecast the person: " + ", ".join(PREDICTORS) + " (zero or constant "
+                          "velocity, the shipped motion MLP, the shipped VAE: needs the predict extra; the *_sigma "
+                          "ones borrow the VAE's sigma). The old spellings zero and constant still work")
     run.add_argument("--k-sigma", type=float, default=0.0, help="with --filter: K_sigma of eq. 5.31")
     run.add_argument("--eta-d", type=float, default=1.0, help="with --filter: VFI gain (1/s)")
     run.add_argument("--jacobians", type=int, choices=[1, 3], default=3, help="with --filter: rows per entity")
     run.add_argument("--entities", nargs="+", default=["ee"], help="with --filter: robot points kept away")
-    run.add_argument("--zeta", action="store_true", help="with --filter: use the person's velocity")
+    run.add_argument("--use-zeta", "--zeta", dest="use_zeta", action="store_true",
+                     help="with --filter: use the person's velocity (FilterConfig.use_zeta; --zeta is the old spelling)")
     # Validated by FilterConfig (one list of the options), reported as a clear error.
     run.add_argument("--on-infeasible", default="relax",
                      help="with --filter: when the QP has no solution, 'relax' the distance rows (default) or 'stop' (the thesis)")
@@ -83,6 +100,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import hri_gym  # noqa: F401  (registers the environments)
+    from hri_gym.constants import REGIONS
     from hri_gym.envs.base import HRIEnv
     from hri_gym.plots import plot_distances, write_video
     from hri_gym.policies import GoToTarget, PickPlaceSequencer
@@ -93,7 +111,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.human:
         kwargs["human"] = args.human
     if args.d_safe:
-        kwargs["d_safe"] = dict(zip(("arms", "torso", "head"), args.d_safe, strict=True))
+        kwargs["d_safe"] = dict(zip(REGIONS, args.d_safe, strict=True))
     env = gym.make(env_id, **kwargs)
     base = env.unwrapped
     assert isinstance(base, HRIEnv)
@@ -119,7 +137,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sim = record.rows[-1]["time"]
     print(f"simulated {sim:.1f} s in {wall:.1f} s wall time")
     print("region  min distance [m]  safe distance [m]  time inside [s]  time > 2 cm inside [s]")
-    for r in ("arms", "torso", "head"):
+    for r in REGIONS:
         print(
             f"{r:6s}  {summary.min_distance[r]:16.3f}  {base.d_safe[r]:17.2f}  {summary.time_unsafe[r]:15.2f}"
             f"  {summary.time_unsafe_deep[r]:22.2f}"
@@ -136,25 +154,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _wrap_filter(env: gym.Env, args: argparse.Namespace) -> gym.Env:
-    from hri_gym.humans.prediction import (
-        ConstantVelocityPredictor,
-        MotionMLPPredictor,
-        ZeroVelocityPredictor,
-    )
     from hri_gym.safety import SafetyFilter
 
-    if args.predictor == "vae":
-        from hri_gym.humans.prediction import VAEPredictor
-
-        predictor = VAEPredictor.pretrained()
-    else:
-        predictors = {"none": None, "zero": ZeroVelocityPredictor, "constant": ConstantVelocityPredictor,
-                      "mlp": MotionMLPPredictor.pretrained}
-        make = predictors[args.predictor]
-        predictor = None if make is None else make()
+    predictor = make_predictor(args.predictor)
     return SafetyFilter(
         env, predictor=predictor, k_sigma=args.k_sigma, eta_d=args.eta_d,
-        jacobians=args.jacobians, entities=tuple(args.entities), zeta=args.zeta,
+        jacobians=args.jacobians, entities=tuple(args.entities), use_zeta=args.use_zeta,
         on_infeasible=args.on_infeasible, solver=args.solver,
     )
 
@@ -196,12 +201,24 @@ DELEGATED = {
 }
 
 
+def bundled(module: str) -> str:
+    """The import name of ``module`` of the ``benchmarks`` or ``baselines`` package that ships with
+    hri-gym: ``hri_gym.<module>`` in an installed wheel (which claims no generic top-level
+    names), ``<module>`` itself in a checkout (the repository's top-level folders)."""
+    import importlib.util
+
+    package = module.partition(".")[0]
+    if package in ("benchmarks", "baselines") and importlib.util.find_spec(f"hri_gym.{package}") is not None:
+        return f"hri_gym.{module}"
+    return module
+
+
 def _delegate(command: str, argv: list[str]) -> int:
     import importlib
 
     module_name, function, install = DELEGATED[command]
     try:
-        module = importlib.import_module(module_name)
+        module = importlib.import_module(bundled(module_name))
     except ImportError as err:
         print(f"hri-gym {command}: {err}; it needs the optional dependencies: {install}", file=sys.stderr)
         return 2

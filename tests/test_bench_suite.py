@@ -8,9 +8,10 @@ import importlib.util
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from benchmarks import suite
+from benchmarks import episode, suite
 from benchmarks.episode_metrics import COMPUTE_COLUMNS
 from benchmarks.spec import ExperimentError, experiment_names, load_experiment, resolve
 
@@ -97,6 +98,25 @@ def test_tiny_experiment_end_to_end_and_resume(tiny: Path, tmp_path: Path, capsy
     # Same seeds from scratch: the same numbers.
     assert suite.main([*argv, "--restart", "--no-plots"]) == 0
     assert _table(out) == first
+    # The run as a DataFrame: one row per episode, and the summary a groupby of it.
+    import pandas as pd
+
+    from benchmarks import load_results
+    from benchmarks.report import summarize
+
+    frame = load_results(out)
+    assert isinstance(frame, pd.DataFrame) and len(frame) == 4
+    assert list(frame.columns) == list(_rows(out)[0])
+    means = frame.groupby("condition", sort=False)["min_distance_head"].mean()
+    table = summarize(load_results(out), ["min_distance_head"]).set_index("condition")
+    np.testing.assert_allclose(table["min_distance_head_mean"].astype(float), means, rtol=1e-9)
+    assert list(table["n"]) == [2, 2]
+    # Without episodes.csv (interrupted before the tables), from the episode files: same rows.
+    (out / "episodes.csv").unlink()
+    again = load_results(out)
+    assert sorted(again["key"]) == sorted(frame["key"])
+    with pytest.raises(FileNotFoundError, match="no benchmark results"):
+        load_results(tmp_path / "nothing-here")
 
 
 def test_interrupted_run_resumes_cleanly(tiny: Path, tmp_path: Path, capsys) -> None:
@@ -118,14 +138,14 @@ def test_interrupted_run_resumes_cleanly(tiny: Path, tmp_path: Path, capsys) -> 
 def test_crashing_episode_is_reported_and_the_rest_finish(
     tiny: Path, tmp_path: Path, monkeypatch, capsys
 ) -> None:
-    real = suite._run_spec
+    real = episode._run_spec
 
     def flaky(spec):
         if spec["condition"] == "cv" and spec["seed"] == 1:
             raise RuntimeError("boom in the physics")
         return real(spec)
 
-    monkeypatch.setattr(suite, "_run_spec", flaky)
+    monkeypatch.setattr(episode, "_run_spec", flaky)
     out = tmp_path / "out"
     argv = [str(tiny), "--seeds", "2", "--out", str(out), "--workers", "1", "--no-plots"]
     assert suite.main(argv) == 1
@@ -137,7 +157,7 @@ def test_crashing_episode_is_reported_and_the_rest_finish(
     assert len(failed) == 1 and "boom" in failed[0]["error"]
     assert "1 failed" in (out / "summary.md").read_text()
     # A rerun retries only the failed episode.
-    monkeypatch.setattr(suite, "_run_spec", real)
+    monkeypatch.setattr(episode, "_run_spec", real)
     assert suite.main(argv) == 0
     assert "(3 stored, 1 to run)" in capsys.readouterr().err
 

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import REGIONS as REGIONS  # the safety regions, re-exported here
+
 JOINT_NAMES: tuple[str, ...] = (
     "torso",
     "neck",
@@ -19,7 +21,6 @@ JOINT_NAMES: tuple[str, ...] = (
     "right_hand",
 )
 N_JOINTS = len(JOINT_NAMES)
-JOINT_INDEX: dict[str, int] = {name: i for i, name in enumerate(JOINT_NAMES)}
 
 TORSO, NECK, HEAD, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_HAND, R_HAND = range(N_JOINTS)
 
@@ -45,7 +46,6 @@ SEGMENT_NAMES: tuple[str, ...] = (
 # The bounded torso triangle (left shoulder, right shoulder, torso).
 TORSO_TRIANGLE: tuple[int, int, int] = (L_SHOULDER, R_SHOULDER, TORSO)
 
-REGIONS: tuple[str, ...] = ("arms", "torso", "head")
 # Which points, segments and triangles belong to which region (DESIGN.md, "Conventions").
 REGION_POINTS: dict[str, tuple[int, ...]] = {
     "head": (HEAD,),

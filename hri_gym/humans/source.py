@@ -8,7 +8,9 @@ from abc import ABC, abstractmethod
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask, check_positions
+from hri_gym.validation import positive
 
 
 class HumanSource(ABC):
@@ -24,7 +26,7 @@ class HumanSource(ABC):
     """
 
     #: Stream rate in Hz (the thesis's camera: 30 Hz).
-    rate_hz: float = 30.0
+    rate_hz: float = SKELETON_RATE_HZ
 
     @abstractmethod
     def reset(self, seed: int | None = None) -> None:
@@ -108,13 +110,12 @@ class ArrayHuman(HumanSource):
     def __init__(
         self,
         poses: npt.ArrayLike,
-        rate_hz: float = 30.0,
+        rate_hz: float = SKELETON_RATE_HZ,
         mask: npt.ArrayLike | None = None,
         loop: bool = False,
     ) -> None:
         self._set_frames(poses, mask)
-        if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"rate_hz must be a positive finite number; got {rate_hz!r}")
+        positive(rate_hz, "rate_hz", "Hz")
         self.rate_hz = float(rate_hz)
         self.loop = bool(loop)
 
