@@ -8,7 +8,7 @@ Issue 3: side by side in one run, the same QP built (a) by :meth:`VFIFilter.buil
 ``dqrobotics``: the robot's pose and translation Jacobian from
 ``FrankaEmikaPandaRobot.kinematics()`` and each row's distance and distance Jacobian from
 ``DQ_Geometry`` and ``DQ_Kinematics.point_to_{point,line,plane}_distance_jacobian``. Both
-problems are solved by piqp (two :class:`QPSolver` instances); the joint velocities must agree
+problems are solved by the filter's default QP backend (two :class:`QPSolver` instances); the joint velocities must agree
 to 1e-6 (printed as PASS/FAIL, never asserted here), and the table gives each side's tick time
 (row building + solve, ``time.perf_counter``) and the speed ratio ours/DQ (< 1: ours faster).
 
@@ -364,7 +364,7 @@ def run_case(
     person = PersonModel(region_ds, config.k_sigma)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
     dq = DQProblemBuilder(filt)
-    solver_ours, solver_dq = QPSolver(), QPSolver()
+    solver_ours, solver_dq = QPSolver(config.solver), QPSolver(config.solver)  # the default backend, both sides
     policy_robot = RobotModel.panda()  # the policy's own model: ours must not find q cached
     q = np.array(robot.q_home)
     qd_previous = np.zeros(N_ARM)
@@ -465,7 +465,7 @@ def main() -> None:
         run_case(ent, args.ticks, obj, cart, name=name, start=args.start, stand_off=args.stand_off)
         for name, ent, obj, cart in CASES
     ]
-    print(f"{args.ticks} ticks per case after 100 warm-up; us per tick = row building + piqp solve")
+    print(f"{args.ticks} ticks per case after 100 warm-up; us per tick = row building + QP solve")
     print(f"{'case':>20} {'rows':>4} | {'ours med':>8} {'p99':>6} | {'DQ med':>6} {'p99':>6} | "
           f"{'ours/DQ med':>11} {'p99':>5} | {'build ours/DQ':>13} {'solve ours/DQ':>13} {'query':>5}")
     for res in results:

@@ -1,31 +1,52 @@
-"""`hri-gym bench perf`: performance benchmarks as one table with the machine noted.
+"""`hri-gym bench perf`: the 1 kHz control tick against its own physics, as one table.
 
-- filter tick time vs number of predicted frames (horizon) and robot entities (our own loop,
-  the same closed loop as ``bench_filter.py``);
-- predictor update time, environment simulated-time ratio with and without the filter and the
-  DQ Robotics side-by-side: the existing scripts (``bench_predictors``, ``bench_env_speed``,
-  ``bench_filter_dqrobotics``) run with short settings, their output kept verbatim.
+Every row is measured in this one run on this machine (ratios are what carry between machines;
+the absolute times move). The scene: ``StaticTarget-v0`` with the scripted person
+``approach_stay_leave`` (seed 0) standing and swaying about 1 m in front of the robot (the run
+skips the approach), the go-to-target nominal, three regions (0.4 / 0.5 / 0.6 m), the
+end-effector as the robot entity. Rows:
+
+- bare ``mujoco.mj_step`` of that env's own model, at that state;
+- the env tick without a filter, with the VFI filter and constant-velocity prediction
+  (``K_sigma = 0.2``), and with the filter and the default learned predictor
+  (:func:`hri_gym.humans.prediction.pretrained`): one ``env.step`` over its control ticks;
+- the geometry query (one robot point against the current + 50 predicted poses);
+- the QP solve per backend on the problems of a closed-loop filter run, and the largest
+  difference between the backends' answers;
+- the filter tick (:class:`~hri_gym.safety.VFIFilter` alone, closed loop, ``bench_filter.py``)
+  and, side by side, our tick and DQ Robotics' build of the same problem
+  (``bench_filter_dqrobotics.py``; needs ``dqrobotics``), with the largest answer difference;
+- the predictor update (one core);
+- real-time factors of the three env ticks;
+- RL throughput: stable-baselines3 SAC and PPO training steps per second with and without
+  the filter, ``SubprocVecEnv`` on 2 workers (needs ``stable-baselines3``).
+
+``perf.md`` (the table) and ``perf.json`` (the same numbers under fixed keys, the machine
+named) go to ``--out``.
 """
 
 from __future__ import annotations
 
+import json
 import os
-import subprocess
-import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-SCRIPTS = (
-    ("predictor update time", "benchmarks.bench_predictors", ["--repeats", "500"]),
-    (
-        "environment simulated-time ratio",
-        "benchmarks.bench_env_speed",
-        ["--seconds", "5", "--repeats", "1"],
-    ),
-    ("DQ Robotics side-by-side", "benchmarks.bench_filter_dqrobotics", ["--ticks", "300"]),
-)
+#: The scenario time from which the person stands near the robot (the approach is over).
+NEAR_FROM_S = 4.0
+BARS = {
+    "env_tick_vs_mj_step": 1.5,
+    "env_tick_filter_cv_vs_mj_step": 4.0,
+    "env_tick_filter_learned_vs_mj_step": 5.0,
+    "dq_speedup": 3.0,
+    "predictor_update_ms": 1.0,
+}
 
 
 def filter_ticks(
@@ -39,52 +60,393 @@ def filter_ticks(
     return float(np.median(times)), float(np.percentile(times, 99)), stopped
 
 
-def run_perf(out: Path) -> int:
-    from benchmarks.report import machine
+# -- the env scene ---------------------------------------------------------------------------
 
+
+def make_scene(predictor: str | None, control_hz: float = 1000.0) -> Any:
+    """The table's scene: ``predictor`` None (no filter), ``"constant"`` or ``"learned"``."""
+    import gymnasium as gym
+
+    import hri_gym  # noqa: F401
+    from hri_gym.humans.prediction import ConstantVelocityPredictor, pretrained
+    from hri_gym.safety import SafetyFilter
+
+    env = gym.make("hri_gym/StaticTarget-v0", human="approach_stay_leave", control_hz=control_hz)
+    if predictor == "constant":
+        env = SafetyFilter(env, predictor=ConstantVelocityPredictor(sigma_rate=0.1), k_sigma=0.2)
+    elif predictor == "learned":
+        env = SafetyFilter(env, predictor=pretrained(), k_sigma=0.2)
+    elif predictor is not None:
+        raise ValueError(f"predictor must be None, 'constant' or 'learned'; got {predictor!r}")
+    return env
+
+
+@dataclass
+class EnvTiming:
+    tick_us: float  # median env.step time / control ticks per step
+    ticks: int
+    mj_step_us: float  # bare mj_step of the same model and state (NaN unless asked)
+    stopped_share: float  # filter ticks that stopped (0 without a filter)
+
+
+def time_env(predictor: str | None, seconds: float, bare_steps: int = 0) -> EnvTiming:
+    """Per-tick time of ``env.step`` with the person near, and (``bare_steps`` > 0) of bare
+    ``mj_step`` calls on a copy of the env's model and data at the end."""
+    import mujoco
+
+    from hri_gym.policies import GoToTarget
+
+    env = make_scene(predictor)
+    base = env.unwrapped
+    policy = GoToTarget()
+    obs, info = env.reset(seed=0)
+    while base.time < NEAR_FROM_S:
+        obs, _, _, _, info = env.step(policy(obs, info))
+    n = max(round(seconds / base.dt), 3)
+    walls = np.empty(n)
+    stopped = ticks = 0
+    perf = time.perf_counter
+    for k in range(n):
+        action = policy(obs, info)
+        t0 = perf()
+        obs, _, _, _, info = env.step(action)
+        walls[k] = perf() - t0
+        sf = info.get("safety_filter")
+        if sf:
+            stopped += sf["stopped_ticks"]
+            ticks += sf["ticks"]
+    mj_us = float("nan")
+    if bare_steps:
+        m = base.model
+        d = mujoco.MjData(m)
+        mujoco.mj_copyData(d, m, base.data)
+        step = mujoco.mj_step
+        blocks = np.empty(max(bare_steps // 100, 1))
+        for b in range(blocks.size):
+            t0 = perf()
+            for _ in range(100):
+                step(m, d)
+            blocks[b] = (perf() - t0) / 100
+        mj_us = 1e6 * float(np.median(blocks))
+    env.close()
+    return EnvTiming(1e6 * float(np.median(walls)) / base.n_substeps, n * base.n_substeps, mj_us,
+                     stopped / ticks if ticks else 0.0)
+
+
+# -- geometry, QP, filter, predictor ------------------------------------------------------------
+
+
+def _median_us(fn: Callable[[], object], repeats: int) -> float:
+    for _ in range(min(100, repeats)):
+        fn()
+    perf = time.perf_counter
+    times = np.empty(repeats)
+    for k in range(repeats):
+        t0 = perf()
+        fn()
+        times[k] = perf() - t0
+    return 1e6 * float(np.median(times))
+
+
+def near_person(t: float = 4.5) -> tuple[Any, Any]:
+    """The scripted person near the robot at ``t`` and a constant-velocity forecast of them."""
+    from hri_gym.humans.prediction import ConstantVelocityPredictor, PoseHistory
+    from hri_gym.humans.scripted import ScriptedHuman
+
+    human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
+    predictor = ConstantVelocityPredictor(sigma_rate=0.1)
+    history = PoseHistory(predictor.history_length)
+    for k in range(predictor.history_length):
+        history.push(human.observe(t - (predictor.history_length - 1 - k) / 30.0))
+    return history, predictor.predict(history.array, history.mask, made_at=t)
+
+
+def time_geometry(repeats: int) -> float:
+    """``SkeletonObstacle.query`` of the end-effector against the current + 50 predicted poses."""
+    from hri_gym.geometry import SkeletonObstacle
+    from hri_gym.robot.model import RobotModel
+
+    history, prediction = near_person()
+    poses = np.concatenate((history.array[-1:], prediction.mean))
+    extra = np.concatenate((np.zeros((1, 9)), 0.2 * prediction.point_sigma))
+    obstacle = SkeletonObstacle(poses, d_safe_region=(0.4, 0.5, 0.6), d_safe_joint=extra)
+    robot = RobotModel.panda()
+    point = robot.frame_position("ee", robot.q_home)[None]
+    return _median_us(lambda: obstacle.query(point), repeats)
+
+
+def filter_problems(ticks: int) -> list[Any]:
+    """The QPs of a closed-loop filter run near the person (``bench_filter.py``'s loop), the
+    ones where the nominal is unsafe (the filter solves only those)."""
+    from hri_gym.humans.prediction import ConstantVelocityPredictor
+    from hri_gym.humans.scripted import ScriptedHuman
+    from hri_gym.robot.model import RobotModel
+    from hri_gym.safety import FilterConfig, VFIFilter
+    from hri_gym.safety.tick import ControlTick
+
+    robot = RobotModel.panda()
+    config = FilterConfig(d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2)
+    filt = VFIFilter(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=0.001)
+    human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
+    tick = ControlTick(0.001)
+    q, qd = np.array(robot.q_home), np.zeros(7)
+    problems = []
+    for k in range(ticks):
+        t = NEAR_FROM_S + k * 0.001
+        tick.time, tick.q, tick.qd, tick.qd_previous = t, q, qd, qd
+        tick.qd_nominal = 0.3 * np.cos(np.arange(7) + 2.0 * t)
+        if tick.human is None or int(t * 30 + 1e-9) != int(tick.human.time * 30 + 1e-9):
+            tick.human = human.observe(t)
+        qd = filt(tick)
+        if not filt.report.stopped:
+            problem = filt.build_problem(filt.state)
+            if problem.violation(filt.state.nominal) > 1e-12:
+                problems.append(problem)
+        q = q + qd * 0.001
+    return problems
+
+
+def time_backends(problems: list[Any]) -> tuple[dict[str, float], float, int]:
+    """Median solve time (us) per backend over ``problems``, the largest difference of the
+    backends' answers where both solved, and the problems with unequal reports."""
+    from hri_gym.safety.qp import BACKENDS, QPSolver
+
+    times: dict[str, float] = {}
+    answers: dict[str, list[Any]] = {}
+    for backend in BACKENDS:
+        solver = QPSolver(backend)
+        for p in problems[: min(50, len(problems))]:  # warm-up
+            solver.solve(p)
+        solver = QPSolver(backend)
+        sols = [solver.solve(p) for p in problems]
+        answers[backend] = sols
+        times[backend] = 1e6 * float(np.median([s.solve_time for s in sols])) if sols else float("nan")
+    diff, unequal = 0.0, 0
+    a, b = answers[BACKENDS[0]], answers[BACKENDS[1]]
+    for sa, sb in zip(a, b, strict=True):
+        if sa.status != sb.status:
+            unequal += 1
+        elif sa.found:
+            diff = max(diff, float(np.abs(sa.x - sb.x).max()))
+    return times, diff, unequal
+
+
+def time_filter_tick(ticks: int) -> tuple[float, float]:
+    """Median filter tick (us) and the stopped share: ``bench_filter.py``'s closed loop, ee,
+    three regions, current + 50 constant-velocity poses."""
+    from benchmarks.bench_filter import run
+
+    times, stopped = run(("ee",), ticks + 100, horizon=50)
+    return float(np.median(times[100:])), stopped
+
+
+def time_dqrobotics(ticks: int) -> dict[str, float] | None:
+    """Our tick against DQ Robotics' build of the same problem (None without dqrobotics)."""
+    try:
+        import dqrobotics  # noqa: F401
+    except ImportError:
+        return None
+    from benchmarks.bench_filter_dqrobotics import run_case
+
+    res = run_case(("ee",), ticks)
+    ours, dq = float(np.median(res.ours)), float(np.median(res.dq))
+    return {"ours_us": ours, "dq_us": dq, "speedup": dq / ours, "max_diff": res.max_dqd,
+            "disagree": float(res.disagree)}
+
+
+@contextmanager
+def one_core() -> Iterator[None]:
+    """Run the block on one CPU (so a BLAS thread pool cannot spread out)."""
+    if not hasattr(os, "sched_getaffinity"):
+        yield
+        return
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(before)})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def time_predictors(repeats: int) -> dict[str, float]:
+    """Median update time (us) on one core of the default learned and constant-velocity predictors."""
+    from hri_gym.humans.prediction import ConstantVelocityPredictor, pretrained
+
+    history, _ = near_person()
+    out = {}
+    with one_core():
+        for name, pred in (("learned", pretrained()), ("constant", ConstantVelocityPredictor(sigma_rate=0.1))):
+            arr, mask = history.array[-pred.history_length:], history.mask[-pred.history_length:]
+            out[name] = _median_us(lambda p=pred, a=arr, m=mask: p.predict(a, m, made_at=4.5), repeats)
+    return out
+
+
+# -- RL throughput -----------------------------------------------------------------------------
+
+
+def rl_throughput(algo: str, regime: str, steps: int) -> float:
+    """Training steps per second of SB3 ``algo`` on StaticTarget-v0 (the training's control
+    rate), ``SubprocVecEnv`` with 2 workers, behind the VFI filter for ``regime="vfi"``."""
+    import torch
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from baselines.rl import algorithm_class, make_env
+    from baselines.train import TRAIN_CONTROL_HZ, fit_rollout, hyperparameters
+
+    torch.set_num_threads(1)
+    venv = make_vec_env(
+        lambda: make_env("static", regime, control_hz=TRAIN_CONTROL_HZ), n_envs=2, seed=0,
+        vec_env_cls=SubprocVecEnv,
+    )
+    try:
+        hp = fit_rollout(hyperparameters(algo, steps), steps, 2)
+        if algo == "sac":
+            hp["learning_starts"] = min(hp["learning_starts"], steps // 4)
+        model = algorithm_class(algo)("MlpPolicy", venv, seed=0, verbose=0, device="cpu", **hp)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps)
+        wall = time.perf_counter() - t0
+        return model.num_timesteps / wall
+    finally:
+        venv.close()
+
+
+# -- the run -----------------------------------------------------------------------------------
+
+
+def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
+    """Every number of the table, in one run (``quick``: far fewer samples, for tests)."""
+    from benchmarks.report import machine
+    from hri_gym.safety import FilterConfig
+
+    scale = 0.1 if quick else 1.0
+    r: dict[str, Any] = {
+        "machine": machine(),
+        "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "cpus_available": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan"),
+        "default_solver": FilterConfig().solver,
+    }
+    bare = time_env(None, 3.0 * scale, bare_steps=int(5000 * scale))
+    r["mj_step_us"] = bare.mj_step_us
+    r["env_tick_us"] = bare.tick_us
+    cv = time_env("constant", 2.0 * scale)
+    r["env_tick_filter_cv_us"] = cv.tick_us
+    r["env_tick_filter_cv_stopped"] = cv.stopped_share
+    learned = time_env("learned", 2.0 * scale)
+    r["env_tick_filter_learned_us"] = learned.tick_us
+    r["env_tick_filter_learned_stopped"] = learned.stopped_share
+    for key in ("env_tick", "env_tick_filter_cv", "env_tick_filter_learned"):
+        r[f"{key}_vs_mj_step"] = r[f"{key}_us"] / r["mj_step_us"]
+        r[f"rtf_{key.removeprefix('env_tick').strip('_') or 'no_filter'}"] = 1e3 / r[f"{key}_us"]
+    r["rtf_mj_step"] = 1e3 / r["mj_step_us"]
+    r["geometry_query_us"] = time_geometry(int(3000 * scale))
+    problems = filter_problems(int(2000 * scale))
+    solve, diff, unequal = time_backends(problems)
+    r["qp_problems"] = len(problems)
+    for backend, us in solve.items():
+        r[f"qp_solve_{backend}_us"] = us
+    r["qp_backends_max_diff"] = diff
+    r["qp_backends_unequal_reports"] = unequal
+    r["filter_tick_us"], r["filter_tick_stopped"] = time_filter_tick(int(3000 * scale))
+    dq = time_dqrobotics(int(2000 * scale))
+    if dq is not None:
+        r["filter_tick_ours_vs_dq_us"] = dq["ours_us"]
+        r["dqrobotics_tick_us"] = dq["dq_us"]
+        r["dq_speedup"] = dq["speedup"]
+        r["dq_max_diff"] = dq["max_diff"]
+        r["dq_disagree_ticks"] = dq["disagree"]
+    pred = time_predictors(int(2000 * scale))
+    r["predictor_update_learned_us"] = pred["learned"]
+    r["predictor_update_constant_us"] = pred["constant"]
+    r["predictor_update_ms"] = pred["learned"] / 1e3
+    if rl:
+        try:
+            import stable_baselines3  # noqa: F401
+        except ImportError:
+            rl = False
+    if rl:
+        steps = {"sac": max(int(600 * scale), 64), "ppo": max(int(1024 * scale), 64)}
+        for algo in ("sac", "ppo"):
+            for regime in ("none", "vfi"):
+                r[f"rl_{algo}_{regime}_steps_per_s"] = rl_throughput(algo, regime, steps[algo])
+    return r
+
+
+def _bar(r: dict[str, Any], key: str) -> str:
+    if key not in BARS or key not in r:
+        return ""
+    value, bar = r[key], BARS[key]
+    ok = value >= bar if key == "dq_speedup" else value <= bar
+    return f"{'met' if ok else 'NOT met'} ({'>=' if key == 'dq_speedup' else '<='} {bar:g})"
+
+
+def table(r: dict[str, Any]) -> list[str]:
+    """The markdown table of :func:`measure`'s numbers."""
+    mj = r["mj_step_us"]
+    rows: list[tuple[str, str, str, str, str]] = []
+
+    def tick(label: str, key: str, rtf: str, ratio_key: str | None = None) -> None:
+        us = r[key]
+        ratio = f"{us / mj:.2f}x"
+        rows.append((label, f"{us:.1f} us", ratio, f"{r[rtf]:.1f}x", _bar(r, ratio_key or "")))
+
+    tick("bare `mujoco.mj_step` (the env's model)", "mj_step_us", "rtf_mj_step")
+    tick("env tick, no filter", "env_tick_us", "rtf_no_filter", "env_tick_vs_mj_step")
+    tick("+ VFI filter, constant velocity", "env_tick_filter_cv_us", "rtf_filter_cv", "env_tick_filter_cv_vs_mj_step")
+    tick("+ VFI filter, default learned predictor", "env_tick_filter_learned_us", "rtf_filter_learned",
+         "env_tick_filter_learned_vs_mj_step")
+    rows.append(("geometry query (1 point, 51 poses)", f"{r['geometry_query_us']:.1f} us", "", "", ""))
+    for key in sorted(k for k in r if k.startswith("qp_solve_")):
+        backend = key.removeprefix("qp_solve_").removesuffix("_us")
+        default = " (default)" if backend == r["default_solver"] else ""
+        rows.append((f"QP solve, {backend}{default} ({r['qp_problems']} problems)", f"{r[key]:.1f} us", "", "", ""))
+    rows.append(("QP backends: largest answer difference", f"{r['qp_backends_max_diff']:.1e} rad/s",
+                 f"{r['qp_backends_unequal_reports']} unequal reports", "", ""))
+    rows.append(("filter tick (VFIFilter alone, closed loop)", f"{r['filter_tick_us']:.1f} us", "", "",
+                 f"stopped {r['filter_tick_stopped']:.1%}"))
+    if "dqrobotics_tick_us" in r:
+        rows.append(("our tick, same problem as DQ Robotics", f"{r['filter_tick_ours_vs_dq_us']:.1f} us", "", "", ""))
+        rows.append(("DQ Robotics' tick", f"{r['dqrobotics_tick_us']:.1f} us",
+                     f"{r['dq_speedup']:.2f}x ours", "", _bar(r, "dq_speedup")))
+        rows.append(("ours vs DQ Robotics: largest answer difference", f"{r['dq_max_diff']:.1e} rad/s",
+                     f"{r['dq_disagree_ticks']:.0f} ticks differ", "", "<= 1e-6" if r["dq_max_diff"] <= 1e-6 else "NOT <= 1e-6"))
+    else:
+        rows.append(("DQ Robotics' tick", "not measured (pip install --pre dqrobotics)", "", "", ""))
+    rows.append(("predictor update, default learned (one core)", f"{r['predictor_update_learned_us']:.0f} us", "", "",
+                 _bar(r, "predictor_update_ms")))
+    rows.append(("predictor update, constant velocity (one core)", f"{r['predictor_update_constant_us']:.0f} us", "", "", ""))
+    for algo in ("sac", "ppo"):
+        for regime, label in (("none", "no filter"), ("vfi", "VFI filter")):
+            key = f"rl_{algo}_{regime}_steps_per_s"
+            if key in r:
+                rows.append((f"RL training, {algo.upper()}, {label} (2 workers, 500 Hz)", f"{r[key]:.0f} steps/s", "", "", ""))
     lines = [
-        "# hri-gym performance benchmarks",
-        "",
-        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}",
-        "",
-        "## Filter tick time vs predicted frames and robot entities (1 kHz, closed loop)",
-        "",
-        "| predicted frames | entities | median us | p99 us | stopped |",
+        "| what | per call | vs bare mj_step | real-time factor | bar |",
         "|---|---|---|---|---|",
     ]
-    print(lines[2])
-    for entities in (("ee",), ("ee", "joint6"), ("ee", "joint6", "panda_link4")):
-        for horizon in (0, 10, 25, 50):
-            med, p99, stop = filter_ticks(horizon, entities)
-            row = f"| {horizon} | {'+'.join(entities)} | {med:.1f} | {p99:.1f} | {stop:.1%} |"
-            lines.append(row)
-            print(row, flush=True)
-    root = Path(__file__).resolve().parent.parent
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join(
-            p for p in (str(root), os.environ.get("PYTHONPATH", "")) if p
-        ),
-    }
-    status = 0
-    for title, module, argv in SCRIPTS:
-        lines += ["", f"## {title} (`python -m {module} {' '.join(argv)}`)", "", "```"]
-        try:
-            proc = subprocess.run(
-                [sys.executable, "-m", module, *argv],
-                capture_output=True,
-                text=True,
-                timeout=300,
-                env=env,
-                cwd=root,
-            )
-            text = proc.stdout.strip() or proc.stderr.strip()[-2000:]
-            if proc.returncode:
-                text += f"\n(exit status {proc.returncode})"
-        except subprocess.TimeoutExpired:
-            text, status = "(timed out after 300 s)", 1
-        lines += [text, "```"]
-        print(f"\n{title}:\n{text}", flush=True)
-    (out / "perf.md").write_text("\n".join(lines) + "\n")
-    print(f"\nwritten {out / 'perf.md'}")
-    return status
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+def run_perf(out: Path, quick: bool = False) -> int:
+    r = measure(quick=quick)
+    header = [
+        "# hri-gym performance: the control tick against its physics",
+        "",
+        f"{r['time']}; {r['machine']}; {r['cpus_available']} CPUs available; "
+        f"1-min load average at the start {r['load_average_1min']:.2f}; default QP backend {r['default_solver']}",
+        "",
+        "Scene: StaticTarget-v0, scripted person near (approach_stay_leave, seed 0, from "
+        f"t = {NEAR_FROM_S:g} s), go-to-target nominal, three regions, 1 kHz control.",
+        "",
+    ]
+    lines = header + table(r)
+    text = "\n".join(lines) + "\n"
+    print(text)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "perf.md").write_text(text)
+    (out / "perf.json").write_text(json.dumps(r, indent=2, sort_keys=True) + "\n")
+    print(f"written {out / 'perf.md'} and {out / 'perf.json'}")
+    return 0

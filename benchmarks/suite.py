@@ -688,7 +688,7 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as err:
             print(f"hri-gym bench: error: {err}", file=sys.stderr)
             return 2
-        return run_perf(args.out)
+        return run_perf(args.out, quick=args.quick)
     try:
         names = experiment_names() if args.experiment == "all" else [args.experiment]
         experiments = [resolve(n) for n in names]
