@@ -1176,3 +1176,77 @@ class SkeletonObstacle:
     def region_distances(self, points: npt.ArrayLike) -> np.ndarray:
         """``(E, 3)`` exact distance (m) per robot point and region; NaN for a missing region."""
         return self.query(points).distance
+
+
+# -- one complete pose, distances only (the env's per-step metrics) ---------------------------
+
+_TRI_A, _TRI_B, _TRI_C = TORSO_TRIANGLE
+
+
+@numba.njit(cache=True, nogil=True)
+def _pose_distance_kernel(  # pragma: no cover - compiled; held to SkeletonObstacle by the tests
+    points, pose, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, out
+):
+    """``out[e, r]``: distance from ``points[e]`` to region ``r`` of one complete ``pose``, the
+    arithmetic of :class:`SkeletonObstacle` (its slots, then the torso triangle's interior)."""
+    # The torso triangle's plane and dual edge basis, as SkeletonObstacle._prepare_triangle.
+    p0x, p0y, p0z = pose[tri_a, 0], pose[tri_a, 1], pose[tri_a, 2]
+    e1x, e1y, e1z = pose[tri_b, 0] - p0x, pose[tri_b, 1] - p0y, pose[tri_b, 2] - p0z
+    e2x, e2y, e2z = pose[tri_c, 0] - p0x, pose[tri_c, 1] - p0y, pose[tri_c, 2] - p0z
+    nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+    area2 = np.sqrt(nx * nx + ny * ny + nz * nz)
+    g11 = e1x * e1x + e1y * e1y + e1z * e1z
+    g12 = e1x * e2x + e1y * e2y + e1z * e2z
+    g22 = e2x * e2x + e2y * e2y + e2z * e2z
+    has_tri = area2 > 1e-9 * (g11 + g22)  # _TRI_TOL
+    det = g11 * g22 - g12 * g12
+    m1x = m1y = m1z = m2x = m2y = m2z = 0.0
+    if has_tri:
+        m1x, m1y, m1z = (g22 * e1x - g12 * e2x) / det, (g22 * e1y - g12 * e2y) / det, (g22 * e1z - g12 * e2z) / det
+        m2x, m2y, m2z = (g11 * e2x - g12 * e1x) / det, (g11 * e2y - g12 * e1y) / det, (g11 * e2z - g12 * e1z) / det
+        nx, ny, nz = nx / area2, ny / area2, nz / area2
+    n_r, n_k = slot_a.shape
+    for e in range(points.shape[0]):
+        px, py, pz = points[e, 0], points[e, 1], points[e, 2]
+        for r in range(n_r):
+            best = np.inf
+            for k in range(n_k):
+                if not slot_used[r, k]:
+                    continue
+                ja, jb = slot_a[r, k], slot_b[r, k]
+                ax, ay, az = px - pose[ja, 0], py - pose[ja, 1], pz - pose[ja, 2]
+                ux, uy, uz = pose[jb, 0] - pose[ja, 0], pose[jb, 1] - pose[ja, 1], pose[jb, 2] - pose[ja, 2]
+                uu = ux * ux + uy * uy + uz * uz
+                inv_uu = 1.0 / uu if uu > 1e-24 else 0.0
+                t = (ax * ux + ay * uy + az * uz) * inv_uu
+                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                vx, vy, vz = ax - t * ux, ay - t * uy, az - t * uz
+                d = np.sqrt(vx * vx + vy * vy + vz * vz)
+                if d < best:
+                    best = d
+            if r == tri_region and has_tri:
+                ax, ay, az = px - p0x, py - p0y, pz - p0z
+                w1 = ax * m1x + ay * m1y + az * m1z
+                w2 = ax * m2x + ay * m2y + az * m2z
+                w0 = 1.0 - w1 - w2
+                if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
+                    d = abs(ax * nx + ay * ny + az * nz)
+                    if d < best:
+                        best = d
+            out[e, r] = best
+
+
+def pose_region_distances(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """``(E, 3)`` exact distance (m) from robot points ``(E, 3)`` to each region of one pose
+    ``(9, 3)``: :meth:`SkeletonObstacle.region_distances` of that pose, in one compiled pass
+    (the env measures this every step). A pose with a non-finite joint goes to
+    :class:`SkeletonObstacle` (its regions may be missing)."""
+    p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    h = np.ascontiguousarray(pose, dtype=float)
+    if h.shape != (N_JOINTS, 3):
+        raise ValueError(f"pose must have shape (9, 3); got {h.shape}")
+    if not np.isfinite(h).all():
+        return SkeletonObstacle(h).region_distances(p)
+    out = np.empty((p.shape[0], len(REGIONS)))
+    _pose_distance_kernel(p, h, _SLOT_A, _SLOT_B, _SLOT_USED, _TRI_A, _TRI_B, _TRI_C, _TORSO_REGION, out)
+    return out

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_gym.geometry import SkeletonObstacle
+from hri_gym.geometry import pose_region_distances
 from hri_gym.humans.skeleton import REGIONS
 
 #: Depth (m) inside a safe distance from which time counts as "deep" in the summary.
@@ -141,9 +141,7 @@ class SafetyMetrics:
             m/s: how fast the entity's own motion shrank its distance to the region, the person
             held at this step's pose, so a person walking into a still robot gives 0).
         """
-        obstacle = SkeletonObstacle(human)
-        per_entity = obstacle.region_distances(points)  # (E, 3)
-        speed, closing = self._robot_motion(obstacle, points, per_entity, time)
+        per_entity, speed, closing = self._distances_and_motion(points, human, time)
         dist = per_entity.min(axis=0)
         unsafe = (dist < self._d_safe_arr) & (self._d_safe_arr > 0)
         cost = float(unsafe.any() or collision)
@@ -179,21 +177,27 @@ class SafetyMetrics:
             info[f"cost_{r}"] = float(unsafe[i])
         return info
 
-    def _robot_motion(
-        self, obstacle: SkeletonObstacle, points: np.ndarray, per_entity: np.ndarray, time: float | None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """``(E,)`` entity speeds and ``(E, 3)`` robot-caused closing speeds (m/s) since the last call."""
+    def _distances_and_motion(
+        self, points: np.ndarray, human: np.ndarray, time: float | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(E, 3)`` distances per entity and region, ``(E,)`` entity speeds and ``(E, 3)``
+        robot-caused closing speeds (m/s) since the last call: one compiled pass over this
+        step's points and, for the closing speeds, the previous step's (both against this
+        step's person: only the robot moved)."""
         pts = np.array(points, dtype=float)
-        speed = np.zeros(len(pts))
-        closing = np.zeros((len(pts), len(REGIONS)))
+        n = len(pts)
         prev, t_prev = self._prev_points, self._prev_time
-        if prev is not None and t_prev is not None and time is not None and time > t_prev:
-            dt = time - t_prev
-            speed = np.linalg.norm(pts - prev, axis=1) / dt
-            # The previous robot points against this step's person: only the robot moved.
-            closing = (obstacle.region_distances(prev) - per_entity) / dt
+        moved = prev is not None and t_prev is not None and time is not None and time > t_prev
         self._prev_points, self._prev_time = pts, time
-        return speed, closing
+        if not moved:
+            return pose_region_distances(pts, human), np.zeros(n), np.zeros((n, len(REGIONS)))
+        assert prev is not None and t_prev is not None and time is not None
+        both = pose_region_distances(np.concatenate((pts, prev)), human)
+        per_entity = both[:n]
+        dt = time - t_prev
+        speed = np.linalg.norm(pts - prev, axis=1) / dt
+        closing = (both[n:] - per_entity) / dt
+        return per_entity, speed, closing
 
     def summary(self) -> EpisodeSummary:
         dt = self._dt

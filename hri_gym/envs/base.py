@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.envs import kernels
 from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
 from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.registry import make_human
@@ -202,6 +203,10 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._rot_err = np.zeros((3, 3))
         self._jjt = np.zeros((6, 6))
         self._damping_eye = self.dls_damping**2 * np.eye(6)
+        # Views into the MjData buffers (an attribute read makes a new array object each time).
+        d = self.data
+        self._ctrl_view = d.ctrl
+        self._ee_xmat = d.site_xmat[self._ee_site]
         self._qd_max = self.limits.qd_max.copy()
         self._dqd_max = self.limits.qdd_max * self.control_dt
         self._robot_geoms = robot_geom_mask(m)
@@ -325,12 +330,11 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
                     f"the action filter returned {qd_nom!r}; it must return 7 finite joint "
                     "velocities (rad/s)"
                 )
-        # The robot's own interface: velocity and acceleration limits on the command.
-        prev = self._qd_cmd
-        qd_cmd = np.minimum(np.maximum(qd_nom, -self._qd_max), self._qd_max)
-        qd_cmd = np.minimum(np.maximum(qd_cmd, prev - self._dqd_max), prev + self._dqd_max)
+        # The robot's own interface: velocity and acceleration limits on the command, written
+        # to the actuators (kernels.limit_command_reference is the plain version).
+        qd_cmd = np.empty(N_ARM)
+        kernels.limit_command(qd_nom, self._qd_cmd, self._qd_max, self._dqd_max, qd_cmd, self._ctrl_view)
         self._qd_cmd = qd_cmd
-        d.ctrl[self._arm] = qd_cmd
         mujoco.mj_step(m, d)
         if d.ncon:
             geoms = d.contact.geom[: d.ncon]
@@ -340,7 +344,19 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         return False
 
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
-        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal."""
+        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal
+        (one compiled call; :meth:`_resolve_cartesian_reference` is the same with MuJoCo's
+        dense routines)."""
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self._ee_site)
+        qd = np.empty(N_ARM)
+        kernels.resolve_cartesian(
+            self._jacp, self._jacr, self._ee_xmat, self._attitude_goal(), v, self.orientation_gain,
+            self.dls_damping, qd,
+        )
+        return qd
+
+    def _resolve_cartesian_reference(self, v: np.ndarray) -> np.ndarray:
+        """:meth:`_resolve_cartesian` with MuJoCo's small dense-matrix routines."""
         m, d = self.model, self.data
         # MuJoCo's small dense-matrix routines: numpy's per-call cost is larger at this size.
         mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._ee_site)

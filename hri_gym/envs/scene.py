@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.envs import kernels
 from hri_gym.humans.skeleton import (
     HEAD,
     L_HAND,
@@ -198,8 +199,15 @@ class HumanBody:
         Positions blend linearly (exactly as the skeleton's joints do); orientations by
         normalised linear blending, which MuJoCo normalises when it reads mocap quaternions.
         """
-        data.mocap_pos[self._all] = self._pos_a + w * self._pos_d
-        quat = self._quat_a + w * self._quat_d
+        kernels.blend(
+            self._pos_a, self._pos_d, self._quat_a, self._quat_d, w, data.mocap_pos, data.mocap_quat,
+            self._seg.start, self._torso,
+        )
+
+    def blend_reference(self, data: mujoco.MjData, w: float) -> None:
+        """:meth:`blend` in numpy (the plain version the tests hold the kernel to)."""
+        pos, quat = kernels.blend_reference(self._pos_a, self._pos_d, self._quat_a, self._quat_d, w)
+        data.mocap_pos[self._all] = pos
         data.mocap_quat[self._seg] = quat[:-1]
         data.mocap_quat[self._torso] = quat[-1]
 

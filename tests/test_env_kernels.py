@@ -1,0 +1,95 @@
+"""The compiled per-tick kernels agree with their plain references (to 1e-12)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import hri_gym  # noqa: F401
+from hri_gym.envs import kernels
+from hri_gym.geometry import SkeletonObstacle, pose_region_distances
+
+TOL = 1e-12
+
+
+def test_limit_command_matches_reference() -> None:
+    rng = np.random.default_rng(0)
+    qd_max = np.array([2.1, 2.1, 2.1, 2.1, 2.6, 2.6, 2.6])
+    dqd_max = 0.001 * np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+    for _ in range(500):
+        nominal = rng.normal(0.0, 2.0, 7)
+        previous = rng.normal(0.0, 1.0, 7)
+        out, ctrl = np.empty(7), np.zeros(9)
+        kernels.limit_command(nominal, previous, qd_max, dqd_max, out, ctrl)
+        expected = kernels.limit_command_reference(nominal, previous, qd_max, dqd_max)
+        np.testing.assert_array_equal(out, expected)
+        np.testing.assert_array_equal(ctrl[:7], expected)
+        assert not ctrl[7:].any()
+
+
+def test_resolve_cartesian_matches_references() -> None:
+    env = gym.make("hri_gym/StaticTarget-v0")
+    base = env.unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    m, d = base.model, base.data
+    lim = base.limits
+    for _ in range(100):
+        d.qpos[:7] = rng.uniform(lim.q_min, lim.q_max)
+        mujoco.mj_forward(m, d)
+        v = rng.normal(0.0, 0.3, 3)
+        fast = base._resolve_cartesian(v)
+        mju = base._resolve_cartesian_reference(v)
+        plain = kernels.resolve_cartesian_reference(
+            base._jacp, base._jacr, d.site_xmat[base._ee_site], base._attitude_goal(), v,
+            base.orientation_gain, base.dls_damping,
+        )
+        scale = 1.0 + np.abs(mju).max()
+        assert np.abs(fast - mju).max() <= TOL * scale
+        assert np.abs(fast - plain).max() <= 1e-10 * scale  # np.linalg.solve's own rounding
+    env.close()
+
+
+def test_body_blend_matches_reference() -> None:
+    env = gym.make("hri_gym/StaticTarget-v0")
+    base = env.unwrapped
+    env.reset(seed=0)
+    m, d = base.model, base.data
+    other = mujoco.MjData(m)
+    human = base.human
+    for t in np.linspace(0.0, 5.0, 37):
+        keys = human.keyframes(float(t))
+        assert keys is not None
+        _, a, b, w = keys
+        base.body.set_keyframes(m, a, b)
+        base.body.blend(d, w)
+        base.body.blend_reference(other, w)
+        np.testing.assert_allclose(d.mocap_pos, other.mocap_pos, rtol=0, atol=TOL)
+        np.testing.assert_allclose(d.mocap_quat, other.mocap_quat, rtol=0, atol=TOL)
+    env.close()
+
+
+def test_pose_region_distances_match_skeleton_obstacle() -> None:
+    rng = np.random.default_rng(2)
+    for i in range(1000):
+        pose = rng.normal(0.0, 0.4, (9, 3))
+        points = rng.normal(0.0, 0.6, (3, 3))
+        if i % 5 == 0:  # a degenerate torso triangle: no plane
+            pose[4] = pose[3]
+        if i % 7 == 0:  # a robot point just in front of the torso triangle: the plane case
+            points[0] = pose[[0, 3, 4]].mean(axis=0) + 1e-3 * rng.normal(size=3)
+        if i % 11 == 0:  # a zero-length segment
+            pose[2] = pose[1]
+        expected = SkeletonObstacle(pose).region_distances(points)
+        np.testing.assert_allclose(pose_region_distances(points, pose), expected, rtol=0, atol=TOL)
+
+
+def test_pose_region_distances_non_finite_pose_falls_back() -> None:
+    rng = np.random.default_rng(3)
+    pose = rng.normal(0.0, 0.4, (9, 3))
+    pose[2] = np.nan  # the head is lost: its region is missing
+    points = rng.normal(0.0, 0.6, (2, 3))
+    got = pose_region_distances(points, pose)
+    np.testing.assert_array_equal(got, SkeletonObstacle(pose).region_distances(points))
+    assert np.isnan(got[:, 2]).all()
