@@ -1145,9 +1145,12 @@ class SkeletonObstacle:
         """The most critical place per robot point ``(E, 3)`` (or ``(3,)``) and region."""
         p = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
         n_e, n_r = p.shape[0], len(REGIONS)
-        margin, d, ds, t = (np.empty((n_e, n_r)) for _ in range(4))
-        closest, direction, w = (np.empty((n_e, n_r, 3)) for _ in range(3))
-        case, pose, slot, tri = (np.empty((n_e, n_r), dtype=np.int64) for _ in range(4))
+        # Two allocations, viewed as the kernel's outputs (fewer small arrays per tick).
+        floats = np.empty((n_e, n_r, 13))
+        margin, d, ds, t = floats[..., 0], floats[..., 1], floats[..., 2], floats[..., 3]
+        closest, direction, w = floats[..., 4:7], floats[..., 7:10], floats[..., 10:13]
+        ints = np.empty((n_e, n_r, 4), dtype=np.int64)
+        case, pose, slot, tri = ints[..., 0], ints[..., 1], ints[..., 2], ints[..., 3]
         _critical_kernel(
             p, self._a, self._u, self._inv_uu, self._zero_len, self._ds_a, self._ds_slope, self._pose,
             self._tri_p0, self._tri_n, self._tri_m1, self._tri_m2, self._tri_ds, self._tri_pose,

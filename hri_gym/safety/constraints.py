@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -167,6 +168,29 @@ class HumanDistanceConstraint:
         Returns:
             ``G`` ``(k, 7)``, ``h`` ``(k,)``, and the region index of each row ``(k,)``.
         """
+        g, h, region, _, _ = self._kernel_rows(critical, jacobians)
+        return g, h, region
+
+    def _kernel_rows(
+        self, critical: CriticalPoints, jacobians: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``G``, ``h``, region, scale and pose of every row in one compiled pass
+        (:meth:`compute_rows_reference` is the numpy version)."""
+        n_e, n_j = jacobians.shape[0], jacobians.shape[-1]
+        k = self.n_rows(n_e)
+        g, h, scale = np.empty((k, n_j)), np.empty(k), np.empty(k)
+        region, pose = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
+        _human_rows_kernel(
+            critical.distance, critical.d_safe, critical.margin, critical.direction, critical.case,
+            critical.velocity, critical.pose, np.ascontiguousarray(jacobians, dtype=float), self._active,
+            self.eta_d, self.one_jacobian, self.use_zeta, self.MIN_SCALE_DISTANCE, g, h, scale, region, pose,
+        )
+        return g, h, region, scale, pose
+
+    def compute_rows_reference(
+        self, critical: CriticalPoints, jacobians: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`compute_rows` in numpy (the plain version the tests hold the kernel to)."""
         active = self._active
         n_e = jacobians.shape[0]
         if self.one_jacobian:
@@ -194,8 +218,13 @@ class HumanDistanceConstraint:
 
     def compute(self, state: TickState) -> Rows:
         """The rows for the guard's state, named, scaled to m/s and with their pose."""
+        g, h, region, scale, pose = self._kernel_rows(state.critical, state.jacobians)
+        return Rows(g, h, self._row_names(state.entities, region), scale, pose)
+
+    def compute_reference(self, state: TickState) -> Rows:
+        """:meth:`compute` in numpy."""
         critical, entities = state.critical, state.entities
-        g, h, region = self.compute_rows(critical, state.jacobians)
+        g, h, region = self.compute_rows_reference(critical, state.jacobians)
         entity = np.repeat(np.arange(len(entities)), g.shape[0] // len(entities))
         d = critical.distance[entity, region]
         plane = critical.case[entity, region] == PLANE
@@ -219,6 +248,45 @@ class HumanDistanceConstraint:
         return self._region_rows
 
 
+@numba.njit(cache=True, nogil=True)
+def _human_rows_kernel(  # pragma: no cover - compiled; held to compute_rows_reference by the tests
+    distance, d_safe, margin, direction, case, velocity, pose, jacobians, active, eta, one_jacobian,
+    use_zeta, min_scale, g, h, scale, region_out, pose_out,
+):
+    """The rows of :meth:`HumanDistanceConstraint.compute_rows_reference`, with each row's
+    scale and pose, for every entity and active region (or each entity's most critical one)."""
+    n_e, n_j = jacobians.shape[0], jacobians.shape[2]
+    row = 0
+    for e in range(n_e):
+        n_rows = 1 if one_jacobian else active.shape[0]
+        for i in range(n_rows):
+            if one_jacobian:  # the active region of smallest margin (np.nanargmin: first of ties)
+                r, best = -1, np.inf
+                for a in active:
+                    m = margin[e, a]
+                    if not np.isnan(m) and (r < 0 or m < best):
+                        r, best = a, m
+                if r < 0:
+                    raise ValueError("All-NaN slice encountered")
+            else:
+                r = active[i]
+            d, ds = distance[e, r], d_safe[e, r]
+            plane = case[e, r] == 2  # PLANE
+            # Gradient of D w.r.t. the robot point: 2 (p - c) = 2 d u squared, u for the plane.
+            f = 1.0 if plane else 2.0 * d
+            gx, gy, gz = f * direction[e, r, 0], f * direction[e, r, 1], f * direction[e, r, 2]
+            for j in range(n_j):
+                g[row, j] = -(gx * jacobians[e, 0, j] + gy * jacobians[e, 1, j] + gz * jacobians[e, 2, j])
+            hh = eta * ((d - ds) if plane else (d * d - ds * ds))
+            if use_zeta:  # dD/dt = -grad . v_closest
+                hh = hh - (gx * velocity[e, r, 0] + gy * velocity[e, r, 1] + gz * velocity[e, r, 2])
+            h[row] = hh
+            scale[row] = 1.0 if plane else 2.0 * max(d, min_scale)
+            region_out[row] = r
+            pose_out[row] = pose[e, r]
+            row += 1
+
+
 class FloorConstraint:
     """VFI keeping robot entities above a horizontal plane (thesis 5.3.1.3): ``-J_z qd <=
     eta (z - z_min)``.
@@ -231,7 +299,7 @@ class FloorConstraint:
     def __init__(self, height: float = 0.02, eta: float = 1.0) -> None:
         self.height = float(height)
         self.eta = float(eta)
-        self._names: dict[tuple[str, ...], tuple[str, ...]] = {}
+        self._names: dict[tuple[str, ...], tuple[tuple[str, ...], np.ndarray, np.ndarray]] = {}
 
     def compute_rows(self, positions: np.ndarray, jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rows for entity positions ``(E, 3)`` and translation Jacobians ``(E, 3, 7)``."""
@@ -239,8 +307,12 @@ class FloorConstraint:
 
     def compute(self, state: TickState) -> Rows:
         g, h = self.compute_rows(state.positions, state.jacobians)
-        names = self._names.get(state.entities)
-        if names is None:
-            names = self._names[state.entities] = tuple(f"floor:{e}" for e in state.entities)
-        n = len(names)
-        return Rows(g, h, names, np.ones(n), np.full(n, -1))
+        cached = self._names.get(state.entities)
+        if cached is None:
+            n = len(state.entities)
+            ones, no_pose = np.ones(n), np.full(n, -1)
+            ones.setflags(write=False)
+            no_pose.setflags(write=False)
+            cached = self._names[state.entities] = (tuple(f"floor:{e}" for e in state.entities), ones, no_pose)
+        names, ones, no_pose = cached
+        return Rows(g, h, names, ones, no_pose)

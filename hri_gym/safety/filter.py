@@ -176,7 +176,7 @@ class VFIFilter(GuardedController):
             # A safe nominal is the optimum itself: pass it unchanged (an interior-point solve
             # would return it only to about the square root of its tolerance on a row that
             # holds with equality, e.g. moving along a zone's boundary).
-            report.active_rows = int(problem.active(nominal).sum())
+            report.active_rows = problem.n_active(nominal)
             return nominal
         solution = self.solver.solve(problem)
         report.solve_time = solution.solve_time
@@ -185,7 +185,7 @@ class VFIFilter(GuardedController):
         if timeout is not None and solution.solve_time > timeout:
             return self.stop(state.full, f"{SOLVER_TIMEOUT}: {solution.solve_time * 1e3:.2f} ms")
         if solution.found:
-            report.active_rows = int(problem.active(solution.x).sum())
+            report.active_rows = problem.n_active(solution.x)
             return solution.x
         return self._infeasible(problem, state, solution)
 
@@ -198,7 +198,7 @@ class VFIFilter(GuardedController):
         if not relaxed.found:
             return self.stop(state.full, f"{SOLVER_FAILED}: {hard.raw_status}; the relaxed problem failed too")
         if relaxed.feasible:  # the hard problem has a solution: the relaxed one is it
-            report.active_rows = int(problem.active(relaxed.x).sum())
+            report.active_rows = problem.n_active(relaxed.x)
             return relaxed.x
         report.conflict = self._conflict(problem, state, relaxed)
         worst = int(np.argmax(relaxed.slack))
@@ -210,7 +210,7 @@ class VFIFilter(GuardedController):
         report.slack = {
             problem.row_names[i]: float(relaxed.slack[i]) for i in np.flatnonzero(relaxed.slack > SLACK_TOLERANCE)
         }
-        report.active_rows = int(problem.active(relaxed.x).sum())
+        report.active_rows = problem.n_active(relaxed.x)
         return relaxed.x
 
     def _conflict(self, problem: FilterProblem, state: TickState, relaxed: RelaxedSolution) -> dict[str, Any]:
@@ -256,13 +256,27 @@ def _capped(problem: FilterProblem) -> FilterProblem:
     return replace(problem, h=np.where(limited, reachable + 1e-9, problem.h))
 
 
+_JOINED_NAMES: dict[tuple[tuple[str, ...], ...], tuple[str, ...]] = {}
+
+
+def _joined_names(rows: list[Rows]) -> tuple[str, ...]:
+    """The rows' names in order (the same few combinations every tick: joined once each)."""
+    key = tuple(r.names for r in rows)
+    joined = _JOINED_NAMES.get(key)
+    if joined is None:
+        if len(_JOINED_NAMES) > 4096:  # one-Jacobian rows name varying regions: stay bounded
+            _JOINED_NAMES.clear()
+        joined = _JOINED_NAMES[key] = tuple(n for names in key for n in names)
+    return joined
+
+
 def _problem(p: np.ndarray, c: np.ndarray, rows: list[Rows], state: TickState) -> FilterProblem:
     full = state.full
     return FilterProblem(
         P=p, c=c,
         G=np.concatenate([r.G for r in rows]), h=np.concatenate([r.h for r in rows]),
         lower=full.lower, upper=full.upper,
-        row_names=tuple(n for r in rows for n in r.names),
+        row_names=_joined_names(rows),
         row_scale=np.concatenate([r.scale for r in rows]), row_pose=np.concatenate([r.pose for r in rows]),
     )
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 
+import numba
 import numpy as np
 
 from hri_gym.geometry import CriticalPoints, SkeletonObstacle
@@ -114,6 +115,10 @@ class GuardedController(ABC):
         self.velocity_limit = JointVelocityLimit(robot.limits)
         self.acceleration_limit = JointAccelerationLimit(robot.limits, dt)
         self.range_limit = JointRangeLimit(robot.limits, range_gain)
+        self._qd_max = np.array(robot.limits.qd_max, dtype=float)
+        self._qdd_step = np.array(self.acceleration_limit.step, dtype=float)
+        self._q_min = np.array(robot.limits.q_min, dtype=float)
+        self._q_max = np.array(robot.limits.q_max, dtype=float)
         self.person = person if person is not None else PersonTracker(self.region_ds)
         self.state = TickState(self.entities)
         self.report = TickReport()
@@ -165,10 +170,27 @@ class GuardedController(ABC):
         self._last_tick_time = tick.time
         self.report.clear()
         prev = _previous(tick)
-        physical = self._physical(prev)
+        q = np.asarray(tick.q, dtype=float)
+        nominal = np.asarray(tick.qd_nominal, dtype=float)
+        v_nominal = None if tick.v_nominal is None else np.asarray(tick.v_nominal, dtype=float)
+        # Physical and full bounds and the state's checks in one compiled pass (the plain
+        # version: bounds() and _check()).
+        code = -1
+        if q.shape == (N_ARM,) and nominal.shape == (N_ARM,):
+            bounds = np.empty((4, N_ARM))
+            code = _guard_kernel(
+                q, prev, nominal, _EMPTY if v_nominal is None else v_nominal, self._qd_max, self._qdd_step,
+                self._q_min, self._q_max, self.range_limit.gain, RANGE_TOLERANCE, bounds,
+            )
+            physical = JointBounds(bounds[0], bounds[1])
+        else:
+            physical = self._physical(prev)
         try:
             self.person.see(tick.human)
-            reason = self._check(tick, prev, physical)
+            if code < 0:
+                reason = self._check(tick, prev, physical)
+            else:
+                reason = self._checked(tick, q, prev, nominal, v_nominal, physical, bounds, code)
             if reason:
                 return self.stop(self.state.full if reason != ROBOT_STATE_NOT_FINITE else physical, reason)
             qd = self.decide(self.state)
@@ -191,6 +213,30 @@ class GuardedController(ABC):
         if reason:
             raise ValueError(f"the guard would stop the robot at this tick: {reason}")
         return self.state
+
+    def _checked(
+        self, tick: ControlTick, q: np.ndarray, prev: np.ndarray, nominal: np.ndarray,
+        v_nominal: np.ndarray | None, physical: JointBounds, bounds: np.ndarray, code: int,
+    ) -> str:
+        """:meth:`_check` after :func:`_guard_kernel` (``code``: the first failed state check)."""
+        if code == _NOT_FINITE:
+            return ROBOT_STATE_NOT_FINITE
+        s = self.state
+        s.time, s.q, s.qd_previous = float(tick.time), q, prev
+        s.physical, s.full = physical, JointBounds(bounds[2], bounds[3])
+        if code == _OUT_OF_LIMITS:
+            return ROBOT_OUT_OF_LIMITS
+        s.nominal, s.v_nominal = nominal, v_nominal
+        if code == _NOMINAL_NOT_FINITE:
+            return NOMINAL_NOT_FINITE
+        reason = self.person.reason(s.time)
+        obstacle = self.person.obstacle
+        if reason or obstacle is None:
+            return reason or NO_HUMAN_DATA
+        if obstacle.missing[self.active].any():
+            return HUMAN_JOINTS_MISSING
+        self._locate(obstacle)
+        return ""
 
     def _check(self, tick: ControlTick, prev: np.ndarray, physical: JointBounds | None = None) -> str:
         """Fill :attr:`state`; the reason to stop, or ""."""
@@ -245,6 +291,39 @@ class GuardedController(ABC):
     def decide(self, state: TickState) -> np.ndarray:
         """The joint velocity (rad/s) for this tick, from a state that passed every check;
         :meth:`stop` to stop. The guard clips it into ``state.full``."""
+
+
+_EMPTY = np.zeros(0)
+_NOT_FINITE, _OUT_OF_LIMITS, _NOMINAL_NOT_FINITE = 1, 2, 3
+
+
+@numba.njit(cache=True, nogil=True)
+def _guard_kernel(  # pragma: no cover - compiled; held to bounds() and _check() by the tests
+    q, prev, nominal, v_nominal, qd_max, qdd_step, q_min, q_max, gain, tol, out
+):
+    """``out``: physical lower, upper, full lower, upper (``bounds()``); returns 0, or the
+    first failed check of ``_check``: 1 q not finite, 2 q out of range, 3 nominal not finite."""
+    n = q.shape[0]
+    for j in range(n):  # velocity limit and acceleration limit around the previous command
+        out[0, j] = max(-qd_max[j], prev[j] - qdd_step[j])
+        out[1, j] = min(qd_max[j], prev[j] + qdd_step[j])
+    for j in range(n):
+        if not np.isfinite(q[j]):
+            return 1
+    for j in range(n):  # the range bounds, clipped into the physical ones
+        lo, hi = out[0, j], out[1, j]
+        out[2, j] = min(max(gain * (q_min[j] - q[j]), lo), hi)
+        out[3, j] = min(max(gain * (q_max[j] - q[j]), lo), hi)
+    for j in range(n):
+        if q[j] < q_min[j] - tol or q[j] > q_max[j] + tol:
+            return 2
+    for j in range(n):
+        if not np.isfinite(nominal[j]):
+            return 3
+    for j in range(v_nominal.shape[0]):
+        if not np.isfinite(v_nominal[j]):
+            return 3
+    return 0
 
 
 def _previous(tick: ControlTick) -> np.ndarray:

@@ -1,0 +1,97 @@
+"""The filter's compiled per-tick kernels agree with their plain references (to 1e-12)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hri_gym.geometry import SkeletonObstacle
+from hri_gym.robot.model import RobotModel
+from hri_gym.safety.constraints import HumanDistanceConstraint
+from hri_gym.safety.filter import FilterConfig, VFIFilter
+from hri_gym.safety.guard import RANGE_TOLERANCE, _guard_kernel
+from hri_gym.safety.qp import FilterProblem
+
+TOL = 1e-12
+
+
+def _critical(rng: np.random.Generator, n_entities: int, velocities: bool):
+    poses = 0.3 * rng.normal(size=(4, 9, 3)) + np.array([1.0, 0.0, 0.3])
+    extra = np.abs(0.05 * rng.normal(size=(4, 9)))
+    vel = rng.normal(size=(4, 9, 3)) if velocities else None
+    obstacle = SkeletonObstacle(poses, d_safe_region=(0.4, 0.5, 0.6), d_safe_joint=extra, velocities=vel)
+    points = rng.normal(0.5, 0.4, (n_entities, 3))
+    if rng.random() < 0.3:  # just in front of a torso triangle: plane rows
+        points[0] = poses[0, [0, 3, 4]].mean(axis=0) + 0.05 * rng.normal(size=3)
+    return obstacle.query(points), rng.normal(size=(n_entities, 3, 7))
+
+
+@pytest.mark.parametrize("one_jacobian", [False, True])
+@pytest.mark.parametrize("use_zeta", [False, True])
+@pytest.mark.parametrize("regions", [(True, True, True), (False, True, False), (True, False, True)])
+def test_human_rows_kernel_matches_reference(one_jacobian: bool, use_zeta: bool, regions: tuple[bool, ...]) -> None:
+    rng = np.random.default_rng(hash((one_jacobian, use_zeta, regions)) % 2**32)
+    constraint = HumanDistanceConstraint(eta_d=1.7, regions=regions, one_jacobian=one_jacobian, use_zeta=use_zeta)
+    for _ in range(200):
+        critical, jacobians = _critical(rng, int(rng.integers(1, 4)), use_zeta)
+        g, h, region = constraint.compute_rows(critical, jacobians)
+        g0, h0, region0 = constraint.compute_rows_reference(critical, jacobians)
+        np.testing.assert_allclose(g, g0, rtol=0, atol=TOL * (1 + np.abs(g0).max()))
+        np.testing.assert_allclose(h, h0, rtol=0, atol=TOL * (1 + np.abs(h0).max()))
+        np.testing.assert_array_equal(region, region0)
+
+
+def test_rows_and_guard_state_match_reference_on_a_filter_tick() -> None:
+    """compute() against compute_reference() (names, scale, pose) and the compiled guard's
+    bounds against bounds(), on the filter's states at random configurations."""
+    robot = RobotModel.panda()
+    filt = VFIFilter(robot, FilterConfig(entities=("ee", "joint6")))
+    rng = np.random.default_rng(5)
+    poses = 0.3 * rng.normal(size=(9, 3)) + np.array([0.9, 0.0, 0.3])
+    obstacle = SkeletonObstacle(poses, d_safe_region=(0.4, 0.5, 0.6))
+    for _ in range(50):
+        q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
+        prev = rng.normal(0.0, 0.5, 7)
+        state = filt.prepare(q, prev, rng.normal(size=7), None, obstacle)
+        rows, ref = filt.human_constraint.compute(state), filt.human_constraint.compute_reference(state)
+        assert rows.names == ref.names
+        np.testing.assert_array_equal(rows.pose, ref.pose)
+        np.testing.assert_allclose(rows.scale, ref.scale, rtol=0, atol=TOL)
+        out = np.empty((4, 7))
+        code = _guard_kernel(
+            q, prev, state.nominal, np.zeros(0), filt._qd_max, filt._qdd_step, filt._q_min, filt._q_max,
+            filt.range_limit.gain, RANGE_TOLERANCE, out,
+        )
+        physical, full = filt.bounds(q, prev)
+        assert code == 0
+        np.testing.assert_array_equal(out, np.stack((physical.lower, physical.upper, full.lower, full.upper)))
+
+
+def test_guard_kernel_reports_the_first_failed_check() -> None:
+    robot = RobotModel.panda()
+    filt = VFIFilter(robot)
+    q, prev, nominal = np.array(robot.q_home), np.zeros(7), np.zeros(7)
+    args = (filt._qd_max, filt._qdd_step, filt._q_min, filt._q_max, 1.0, RANGE_TOLERANCE, np.empty((4, 7)))
+    bad_q = q.copy()
+    bad_q[3] = np.nan
+    far = q.copy()
+    far[0] = robot.limits.q_max[0] + 2 * RANGE_TOLERANCE
+    bad_nominal = nominal.copy()
+    bad_nominal[6] = np.inf
+    assert _guard_kernel(q, prev, nominal, np.zeros(0), *args) == 0
+    assert _guard_kernel(bad_q, prev, bad_nominal, np.zeros(0), *args) == 1
+    assert _guard_kernel(far, prev, bad_nominal, np.zeros(0), *args) == 2
+    assert _guard_kernel(q, prev, bad_nominal, np.zeros(0), *args) == 3
+    assert _guard_kernel(q, prev, nominal, np.array([0.0, np.nan, 0.0]), *args) == 3
+
+
+def test_violation_and_active_count_match_reference() -> None:
+    rng = np.random.default_rng(6)
+    for _ in range(500):
+        m = int(rng.integers(0, 8))
+        g, x = rng.normal(size=(m, 7)), rng.normal(size=7)
+        h = g @ x + np.where(rng.random(m) < 0.4, 0.0, rng.normal(size=m))
+        lower, upper = -np.abs(rng.normal(size=7)), np.abs(rng.normal(size=7))
+        problem = FilterProblem(P=np.eye(7), c=np.zeros(7), G=g, h=h, lower=lower, upper=upper)
+        assert abs(problem.violation(x) - problem.violation_reference(x)) <= TOL
+        assert problem.n_active(x) == int(problem.active(x).sum())
