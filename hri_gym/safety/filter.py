@@ -59,7 +59,9 @@ class FilterConfig:
             ``"stop"``: stop, as the thesis does (each row first cut to what the joint box
             reaches in one tick, so that only rows that conflict with each other stop it:
             the thesis had no acceleration limit).
-        solver: the QP backend, ``"piqp"`` or ``"daqp"``.
+        solver: the QP backend, ``"daqp"`` (default: on this filter's problems about twice as
+            fast as piqp and exact, where piqp stops at its interior-point tolerance, up to about
+            5e-5 rad/s off on some; ``hri-gym bench perf`` measures both) or ``"piqp"``.
     """
 
     d_safe: Mapping[str, float] = field(default_factory=lambda: {"arms": 0.4, "torso": 0.5, "head": 0.6})
@@ -78,7 +80,7 @@ class FilterConfig:
     max_rejected_frames: int = 3
     solve_timeout: float | None = None
     on_infeasible: str = "relax"
-    solver: str = "piqp"
+    solver: str = "daqp"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "d_safe", check_d_safe(self.d_safe, self.d_safe))

@@ -196,17 +196,18 @@ class _Daqp:
     }
 
     def __init__(self, max_iter: int) -> None:
-        self.max_iter = max_iter
-
-    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
         import daqp
 
+        self.max_iter = max_iter
+        self._daqp = daqp
+
+    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
         n, m = problem.c.shape[0], problem.h.shape[0]
         upper = np.concatenate((problem.upper, problem.h))
         lower = np.concatenate((problem.lower, np.full(m, -1e30)))
-        x, _, flag, info = daqp.solve(
+        x, _, flag, info = self._daqp.solve(
             np.ascontiguousarray(problem.P), problem.c, np.ascontiguousarray(problem.G), upper,
-            lower, np.zeros(n + m, dtype=np.int32), iter_limit=self.max_iter,
+            lower, np.zeros(n + m, dtype=np.int32), iter_limit=self.max_iter,  # a fresh sense: daqp may mark it
         )
         return (
             np.asarray(x, dtype=float), self._FLAGS.get(flag, FAILED), self._NAMES.get(flag, f"FLAG_{flag}"),
