@@ -929,6 +929,18 @@ _TORSO_REGION = REGIONS.index("torso")
 _REGION_ROW = np.arange(len(REGIONS))[None, :]
 
 
+_ZERO_VELOCITY: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _zero_velocity(n_e: int, n_r: int) -> np.ndarray:
+    """A read-only ``(E, R, 3)`` zero velocity, shared (the same every query without velocities)."""
+    zero = _ZERO_VELOCITY.get((n_e, n_r))
+    if zero is None:
+        zero = _ZERO_VELOCITY[(n_e, n_r)] = np.zeros((n_e, n_r, 3))
+        zero.setflags(write=False)
+    return zero
+
+
 @dataclass(frozen=True, eq=False)
 class CriticalPoints:
     """Per robot point and region, the most critical place of the person over all poses.
@@ -1157,7 +1169,7 @@ class SkeletonObstacle:
             _TORSO_REGION, margin, d, ds, closest, direction, case, pose, slot, t, tri, w,
         )
         if self._v_a is None or self._v_b is None:
-            velocity = np.zeros((n_e, n_r, 3))
+            velocity = _zero_velocity(n_e, n_r)
         else:
             velocity = self._closest_velocity(slot, t, tri, w)
         return CriticalPoints(

@@ -160,7 +160,7 @@ class HumanDistanceConstraint:
         self._names: dict[tuple[str, ...], tuple[np.ndarray, tuple[str, ...]]] = {}
 
     def n_rows(self, n_entities: int) -> int:
-        return n_entities if self.one_jacobian else n_entities * int(self.regions.sum())
+        return n_entities if self.one_jacobian else n_entities * self._active.shape[0]
 
     def compute_rows(self, critical: CriticalPoints, jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rows for entity translation Jacobians ``(E, 3, 7)``.
