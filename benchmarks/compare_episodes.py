@@ -1,0 +1,90 @@
+"""Compare two benchmark runs' ``episodes.csv``, timing columns aside: is every result the same?
+
+Run: ``python -m benchmarks.compare_episodes BEFORE/episodes.csv AFTER/episodes.csv``. Rows are
+matched by ``key`` (or experiment, condition, seed); for every other column it prints the
+largest absolute difference over the matched rows (numbers), or how many rows differ (text),
+and the rows only one side has. The timing columns (wall time, per-tick times, real-time
+factor) move between runs and are left out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+#: Columns that measure the run's speed, not its result.
+TIMING_COLUMNS = frozenset(
+    {"wall_s", "solve_us_per_tick", "step_us_per_tick", "predictor_ms_per_call", "predictor_us_per_tick",
+     "realtime_factor"}
+)
+
+
+def _rows(path: Path) -> dict[str, dict[str, str]]:
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = {}
+    for r in rows:
+        key = r.get("key") or f"{r.get('experiment')}|{r.get('condition')}|{r.get('seed')}"
+        out[key] = r
+    return out
+
+
+def _number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def compare(before: Path, after: Path) -> tuple[dict[str, tuple[float, int]], list[str], list[str], int]:
+    """Per column: (largest absolute difference of numbers, rows whose text differs); the keys
+    only before and only after; the number of matched rows."""
+    a, b = _rows(before), _rows(after)
+    common = sorted(set(a) & set(b))
+    columns: dict[str, tuple[float, int]] = {}
+    for key in common:
+        ra, rb = a[key], b[key]
+        for col in sorted(set(ra) | set(rb)):
+            if col in TIMING_COLUMNS:
+                continue
+            va, vb = ra.get(col, ""), rb.get(col, "")
+            diff, texts = columns.get(col, (0.0, 0))
+            na, nb = _number(va), _number(vb)
+            if na is not None and nb is not None:
+                if math.isnan(na) and math.isnan(nb):
+                    pass
+                elif math.isnan(na) or math.isnan(nb):
+                    diff = math.inf
+                else:
+                    diff = max(diff, abs(na - nb))
+            elif va != vb:
+                texts += 1
+            columns[col] = (diff, texts)
+    return columns, sorted(set(a) - set(b)), sorted(set(b) - set(a)), len(common)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("before", type=Path)
+    parser.add_argument("after", type=Path)
+    parser.add_argument("--all", action="store_true", help="print the columns that agree exactly too")
+    args = parser.parse_args(argv)
+    columns, only_a, only_b, n = compare(args.before, args.after)
+    print(f"{n} episodes in both; {len(only_a)} only before, {len(only_b)} only after")
+    print(f"{'column':>32} {'max |diff|':>12} {'text rows differ':>17}")
+    same = 0
+    for col, (diff, texts) in columns.items():
+        if diff == 0 and texts == 0 and not args.all:
+            same += 1
+            continue
+        print(f"{col:>32} {diff:12.3g} {texts:17d}")
+    print(f"{same} more columns identical")
+    for key in only_a[:10] + only_b[:10]:
+        print("unmatched:", key)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
