@@ -296,7 +296,7 @@ def rl_throughput(algo: str, regime: str, steps: int) -> float:
 
     torch.set_num_threads(1)
     venv = make_vec_env(
-        lambda: make_env("static", regime, control_hz=TRAIN_CONTROL_HZ), n_envs=2, seed=0,
+        lambda: make_env("static_target", regime, control_hz=TRAIN_CONTROL_HZ), n_envs=2, seed=0,
         vec_env_cls=SubprocVecEnv,
     )
     try:
