@@ -206,6 +206,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         # Views into the MjData buffers (an attribute read makes a new array object each time).
         d = self.data
         self._ctrl_view = d.ctrl
+        self._q_arm, self._qd_arm = d.qpos[self._arm], d.qvel[self._arm]
         self._ee_xmat = d.site_xmat[self._ee_site]
         self._qd_max = self.limits.qd_max.copy()
         self._dqd_max = self.limits.qdd_max * self.control_dt
@@ -319,8 +320,8 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         if self.action_filter is not None:
             tick = self._tick
             tick.time = t
-            tick.q = d.qpos[self._arm]
-            tick.qd = d.qvel[self._arm]
+            tick.q = self._q_arm  # live views of the state, as d.qpos[:7] is
+            tick.qd = self._qd_arm
             tick.qd_nominal = qd_nom
             tick.v_nominal = v_nom
             tick.qd_previous = self._qd_cmd
