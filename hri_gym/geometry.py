@@ -1048,6 +1048,98 @@ def _critical_kernel(  # pragma: no cover - compiled; its results are tested thr
                 out_margin[e, r] = np.nan
 
 
+@numba.njit(cache=True, nogil=True)
+def _slots_kernel(  # pragma: no cover - compiled; held to _slots_reference by the tests
+    pos, ok, region_ds, joint_ds, slot_a, slot_b, slot_c, used, a_out, u_out, inv_uu_out, zero_len_out,
+    ds_a_out, ds_slope_out, missing_out,
+):
+    """:func:`_slots_reference` into the ``*_out`` arrays."""
+    n, (n_r, width) = pos.shape[0], slot_a.shape
+    for r in range(n_r):
+        any_ok = False
+        for p in range(n):
+            for k in range(width):
+                i = p * width + k
+                ja, jb, jc = slot_a[r, k], slot_b[r, k], slot_c[r, k]
+                uu = 0.0
+                for c in range(3):
+                    a = pos[p, ja, c]
+                    u = pos[p, jb, c] - a
+                    a_out[r, i, c], u_out[r, i, c] = a, u
+                    uu += u * u
+                inv_uu_out[r, i] = 1.0 / uu if uu > 1e-24 else 0.0
+                zero_len_out[r, i] = uu <= 1e-24
+                if used[r, k] and ok[p, ja] and ok[p, jb] and ok[p, jc]:
+                    ds_a = region_ds[r] + joint_ds[p, ja]
+                    ds_a_out[r, i] = ds_a
+                    ds_slope_out[r, i] = (region_ds[r] + joint_ds[p, jb]) - ds_a
+                    any_ok = True
+                else:  # unused, or touching a lost joint: marked by a -inf safe distance
+                    ds_a_out[r, i] = -np.inf
+                    ds_slope_out[r, i] = 0.0
+        missing_out[r] = not any_ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _triangle_kernel(  # pragma: no cover - compiled; held to _prepare_triangle_reference by the tests
+    pos, ok, base_ds, joint_ds, ta, tb, tc, tol, p0_out, n_out, m1_out, m2_out, ds_out, pose_out
+):
+    """Per pose with a valid, non-degenerate torso triangle: its first vertex, unit normal,
+    dual edge basis and vertex safe distances; returns how many."""
+    count = 0
+    for p in range(pos.shape[0]):
+        if not (ok[p, ta] and ok[p, tb] and ok[p, tc]):
+            continue
+        p0x, p0y, p0z = pos[p, ta, 0], pos[p, ta, 1], pos[p, ta, 2]
+        e1x, e1y, e1z = pos[p, tb, 0] - p0x, pos[p, tb, 1] - p0y, pos[p, tb, 2] - p0z
+        e2x, e2y, e2z = pos[p, tc, 0] - p0x, pos[p, tc, 1] - p0y, pos[p, tc, 2] - p0z
+        nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+        area2 = np.sqrt(nx * nx + ny * ny + nz * nz)
+        g11 = e1x * e1x + e1y * e1y + e1z * e1z
+        g12 = e1x * e2x + e1y * e2y + e1z * e2z
+        g22 = e2x * e2x + e2y * e2y + e2z * e2z
+        if not area2 > tol * (g11 + g22):
+            continue
+        det = g11 * g22 - g12 * g12
+        p0_out[count, 0], p0_out[count, 1], p0_out[count, 2] = p0x, p0y, p0z
+        n_out[count, 0], n_out[count, 1], n_out[count, 2] = nx / area2, ny / area2, nz / area2
+        m1_out[count, 0] = (g22 * e1x - g12 * e2x) / det
+        m1_out[count, 1] = (g22 * e1y - g12 * e2y) / det
+        m1_out[count, 2] = (g22 * e1z - g12 * e2z) / det
+        m2_out[count, 0] = (g11 * e2x - g12 * e1x) / det
+        m2_out[count, 1] = (g11 * e2y - g12 * e1y) / det
+        m2_out[count, 2] = (g11 * e2z - g12 * e1z) / det
+        ds_out[count, 0] = base_ds + joint_ds[p, ta]
+        ds_out[count, 1] = base_ds + joint_ds[p, tb]
+        ds_out[count, 2] = base_ds + joint_ds[p, tc]
+        pose_out[count] = p
+        count += 1
+    return count
+
+
+def _slots_reference(
+    clean: np.ndarray, ok: np.ndarray, region_ds: np.ndarray, joint_ds: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """The slot arrays of :class:`SkeletonObstacle` in numpy: ``a``, ``u``, ``inv_uu``,
+    ``zero_len``, ``ds_a``, ``ds_slope``, ``missing``."""
+    n = clean.shape[0]
+    a = clean[:, _SLOT_A]  # (P, R, W, 3)
+    b = clean[:, _SLOT_B]
+    n_r, width = _SLOT_A.shape
+    a_r = np.ascontiguousarray(np.moveaxis(a, 1, 0).reshape(n_r, n * width, 3))
+    u_r = np.ascontiguousarray(np.moveaxis(b - a, 1, 0).reshape(n_r, n * width, 3))
+    uu = (u_r * u_r).sum(axis=2)
+    inv_uu = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 1e-24)
+    slot_ok = _SLOT_USED[None] & ok[:, _SLOT_A] & ok[:, _SLOT_B] & ok[:, _SLOT_C]  # (P, R, W)
+    slot_ok = np.moveaxis(slot_ok, 1, 0).reshape(n_r, n * width)
+    ds_a = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_A], 1, 0).reshape(n_r, n * width)
+    ds_b = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_B], 1, 0).reshape(n_r, n * width)
+    return (
+        a_r, u_r, inv_uu, uu <= 1e-24, np.where(slot_ok, ds_a, -np.inf), np.where(slot_ok, ds_b - ds_a, 0.0),
+        ~slot_ok.any(axis=1),
+    )
+
+
 class SkeletonObstacle:
     """The person (``P`` poses: the current one and any predicted ones) as an obstacle.
 
@@ -1096,25 +1188,19 @@ class SkeletonObstacle:
         self.n_poses = n
         all_ok = bool(ok.all())
         clean = pos if all_ok else np.where(ok[..., None], pos, 0.0)  # keeps NaN out of the kernel
-        # Coordinate-first layout (3, R, P * W): slots of a region from all poses side by side.
-        a = clean[:, _SLOT_A]  # (P, R, W, 3)
-        b = clean[:, _SLOT_B]
         n_r, width = _SLOT_A.shape
-        # Slots of a region from all poses side by side: (R, P * W).
-        self._a = np.ascontiguousarray(np.moveaxis(a, 1, 0).reshape(n_r, n * width, 3))
-        self._u = np.ascontiguousarray(np.moveaxis(b - a, 1, 0).reshape(n_r, n * width, 3))
-        uu = (self._u * self._u).sum(axis=2)
-        self._inv_uu = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 1e-24)
-        self._zero_len = uu <= 1e-24
-        slot_ok = _SLOT_USED[None] & ok[:, _SLOT_A] & ok[:, _SLOT_B] & ok[:, _SLOT_C]  # (P, R, W)
-        slot_ok = np.moveaxis(slot_ok, 1, 0).reshape(n_r, n * width)
-        ds_a = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_A], 1, 0).reshape(n_r, n * width)
-        ds_b = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_B], 1, 0).reshape(n_r, n * width)
-        # A slot that is unused or touches a lost joint is marked by a -inf safe distance.
-        self._ds_a = np.where(slot_ok, ds_a, -np.inf)
-        self._ds_slope = np.where(slot_ok, ds_b - ds_a, 0.0)
+        # Slots of a region from all poses side by side: (R, P * W), in one compiled pass
+        # (_slots_reference is the numpy version).
+        self._a, self._u = np.empty((n_r, n * width, 3)), np.empty((n_r, n * width, 3))
+        self._inv_uu, self._ds_a, self._ds_slope = (np.empty((n_r, n * width)) for _ in range(3))
+        self._zero_len = np.empty((n_r, n * width), dtype=np.bool_)
+        self.missing = np.empty(n_r, dtype=np.bool_)
+        _slots_kernel(
+            np.ascontiguousarray(clean), np.ascontiguousarray(ok), region_ds, np.ascontiguousarray(joint_ds),
+            _SLOT_A, _SLOT_B, _SLOT_C, _SLOT_USED, self._a, self._u, self._inv_uu, self._zero_len,
+            self._ds_a, self._ds_slope, self.missing,
+        )
         self._pose = np.repeat(np.arange(n), width)
-        self.missing = ~slot_ok.any(axis=1)
         self.missing.setflags(write=False)
         if velocities is None:
             self._v_a = self._v_b = None
@@ -1126,6 +1212,27 @@ class SkeletonObstacle:
         self._prepare_triangle(clean, ok, region_ds[_TORSO_REGION], joint_ds, velocities)
 
     def _prepare_triangle(
+        self, pos: np.ndarray, ok: np.ndarray, base_ds: float, joint_ds: np.ndarray, velocities: npt.ArrayLike | None
+    ) -> None:
+        """The torso triangle of every pose where it has a plane, in one compiled pass
+        (:meth:`_prepare_triangle_reference` is the numpy version)."""
+        n = pos.shape[0]
+        floats = np.empty((5, n, 3))
+        pose = np.empty(n, dtype=np.int64)
+        count = _triangle_kernel(
+            np.ascontiguousarray(pos), np.ascontiguousarray(ok), float(base_ds), np.ascontiguousarray(joint_ds),
+            _TRI_A, _TRI_B, _TRI_C, _TRI_TOL, floats[0], floats[1], floats[2], floats[3], floats[4], pose,
+        )
+        self._tri_p0, self._tri_n, self._tri_m1, self._tri_m2, self._tri_ds = (f[:count] for f in floats)
+        self._tri_pose = pose[:count]
+        ta, tb, tc = TORSO_TRIANGLE
+        self._tri_v = (
+            None
+            if velocities is None
+            else np.broadcast_to(np.asarray(velocities, float), pos.shape)[self._tri_pose][:, [ta, tb, tc]]
+        )
+
+    def _prepare_triangle_reference(
         self, pos: np.ndarray, ok: np.ndarray, base_ds: float, joint_ds: np.ndarray, velocities: npt.ArrayLike | None
     ) -> None:
         ta, tb, tc = TORSO_TRIANGLE
