@@ -170,27 +170,25 @@ class GuardedController(ABC):
         self._last_tick_time = tick.time
         self.report.clear()
         prev = _previous(tick)
-        q = np.asarray(tick.q, dtype=float)
-        nominal = np.asarray(tick.qd_nominal, dtype=float)
-        v_nominal = None if tick.v_nominal is None else np.asarray(tick.v_nominal, dtype=float)
-        # Physical and full bounds and the state's checks in one compiled pass (the plain
-        # version: bounds() and _check()).
-        code = -1
-        if q.shape == (N_ARM,) and nominal.shape == (N_ARM,):
-            bounds = np.empty((4, N_ARM))
-            code = _guard_kernel(
-                q, prev, nominal, _EMPTY if v_nominal is None else v_nominal, self._qd_max, self._qdd_step,
-                self._q_min, self._q_max, self.range_limit.gain, RANGE_TOLERANCE, bounds,
-            )
-            physical = JointBounds(bounds[0], bounds[1])
-        else:
-            physical = self._physical(prev)
+        physical: JointBounds | None = None
         try:
             self.person.see(tick.human)
-            if code < 0:
-                reason = self._check(tick, prev, physical)
-            else:
+            q = np.asarray(tick.q, dtype=float)
+            nominal = np.asarray(tick.qd_nominal, dtype=float)
+            v_nominal = None if tick.v_nominal is None else np.asarray(tick.v_nominal, dtype=float)
+            if q.shape == (N_ARM,) and nominal.shape == (N_ARM,) and (v_nominal is None or v_nominal.ndim == 1):
+                # Physical and full bounds and the state's checks in one compiled pass (the
+                # plain version: _physical(), bounds() and _check()).
+                bounds = np.empty((4, N_ARM))
+                code = _guard_kernel(
+                    q, prev, nominal, _EMPTY if v_nominal is None else v_nominal, self._qd_max,
+                    self._qdd_step, self._q_min, self._q_max, self.range_limit.gain, RANGE_TOLERANCE, bounds,
+                )
+                physical = JointBounds(bounds[0], bounds[1])
                 reason = self._checked(tick, q, prev, nominal, v_nominal, physical, bounds, code)
+            else:
+                physical = self._physical(prev)
+                reason = self._check(tick, prev, physical)
             if reason:
                 return self.stop(self.state.full if reason != ROBOT_STATE_NOT_FINITE else physical, reason)
             qd = self.decide(self.state)
@@ -200,6 +198,8 @@ class GuardedController(ABC):
             # A solver's tolerance may leave the box by ~1e-9: the command itself never does.
             return np.minimum(np.maximum(qd, full.lower), full.upper)
         except Exception as err:  # the control loop must never raise: stop instead
+            if physical is None:
+                physical = self._physical(prev)
             return self.stop(physical, f"{FILTER_ERROR}: {type(err).__name__}: {err}")
 
     def state_at(self, tick: ControlTick) -> TickState:
