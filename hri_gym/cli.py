@@ -62,7 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     # Validated by FilterConfig (one list of the options), reported as a clear error.
     run.add_argument("--on-infeasible", default="relax",
                      help="with --filter: when the QP has no solution, 'relax' the distance rows (default) or 'stop' (the thesis)")
-    run.add_argument("--solver", default="daqp", help="with --filter: the QP backend, 'daqp' (default) or 'piqp'")
+    run.add_argument("--solver", default="piqp", help="with --filter: the QP backend, 'piqp' (default) or 'daqp' (about twice as fast)")
 
     sub.add_parser("scenarios", help="list the scripted human scenarios")
 

@@ -28,29 +28,6 @@ def test_limit_command_matches_reference() -> None:
         assert not ctrl[7:].any()
 
 
-def test_resolve_cartesian_matches_references() -> None:
-    env = gym.make("hri_gym/StaticTarget-v0")
-    base = env.unwrapped
-    env.reset(seed=0)
-    rng = np.random.default_rng(1)
-    m, d = base.model, base.data
-    lim = base.limits
-    for _ in range(100):
-        d.qpos[:7] = rng.uniform(lim.q_min, lim.q_max)
-        mujoco.mj_forward(m, d)
-        v = rng.normal(0.0, 0.3, 3)
-        fast = base._resolve_cartesian(v)
-        mju = base._resolve_cartesian_reference(v)
-        plain = kernels.resolve_cartesian_reference(
-            base._jacp, base._jacr, d.site_xmat[base._ee_site], base._attitude_goal(), v,
-            base.orientation_gain, base.dls_damping,
-        )
-        scale = 1.0 + np.abs(mju).max()
-        assert np.abs(fast - mju).max() <= TOL * scale
-        assert np.abs(fast - plain).max() <= 1e-10 * scale  # np.linalg.solve's own rounding
-    env.close()
-
-
 def test_body_blend_matches_reference() -> None:
     env = gym.make("hri_gym/StaticTarget-v0")
     base = env.unwrapped

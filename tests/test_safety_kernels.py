@@ -36,8 +36,8 @@ def test_human_rows_kernel_matches_reference(one_jacobian: bool, use_zeta: bool,
         critical, jacobians = _critical(rng, int(rng.integers(1, 4)), use_zeta)
         g, h, region = constraint.compute_rows(critical, jacobians)
         g0, h0, region0 = constraint.compute_rows_reference(critical, jacobians)
-        np.testing.assert_allclose(g, g0, rtol=0, atol=TOL * (1 + np.abs(g0).max()))
-        np.testing.assert_allclose(h, h0, rtol=0, atol=TOL * (1 + np.abs(h0).max()))
+        np.testing.assert_array_equal(g, g0)  # bitwise: the same numbers reach the solver
+        np.testing.assert_array_equal(h, h0)
         np.testing.assert_array_equal(region, region0)
 
 
@@ -85,7 +85,7 @@ def test_guard_kernel_reports_the_first_failed_check() -> None:
     assert _guard_kernel(q, prev, nominal, np.array([0.0, np.nan, 0.0]), *args) == 3
 
 
-def test_violation_and_active_count_match_reference() -> None:
+def test_active_count_matches_reference() -> None:
     rng = np.random.default_rng(6)
     for _ in range(500):
         m = int(rng.integers(0, 8))
@@ -93,5 +93,4 @@ def test_violation_and_active_count_match_reference() -> None:
         h = g @ x + np.where(rng.random(m) < 0.4, 0.0, rng.normal(size=m))
         lower, upper = -np.abs(rng.normal(size=7)), np.abs(rng.normal(size=7))
         problem = FilterProblem(P=np.eye(7), c=np.zeros(7), G=g, h=h, lower=lower, upper=upper)
-        assert abs(problem.violation(x) - problem.violation_reference(x)) <= TOL
         assert problem.n_active(x) == int(problem.active(x).sum())

@@ -345,19 +345,12 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         return False
 
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
-        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal
-        (one compiled call; :meth:`_resolve_cartesian_reference` is the same with MuJoCo's
-        dense routines)."""
-        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self._ee_site)
-        qd = np.empty(N_ARM)
-        kernels.resolve_cartesian(
-            self._jacp, self._jacr, self._ee_xmat, self._attitude_goal(), v, self.orientation_gain,
-            self.dls_damping, qd,
-        )
-        return qd
+        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal.
 
-    def _resolve_cartesian_reference(self, v: np.ndarray) -> np.ndarray:
-        """:meth:`_resolve_cartesian` with MuJoCo's small dense-matrix routines."""
+        MuJoCo's own small dense routines, not a compiled kernel: a Cholesky solve of ours
+        differs from ``mju_cholFactor`` in the last bit, and that bit, fed back through the
+        physics and the filter, moved a relax-heavy benchmark episode by centimetres.
+        """
         m, d = self.model, self.data
         # MuJoCo's small dense-matrix routines: numpy's per-call cost is larger at this size.
         mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._ee_site)
@@ -365,7 +358,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         jac[:3] = self._jacp[:, :N_ARM]
         jac[3:] = self._jacr[:, :N_ARM]
         e = self._rot_err
-        mujoco.mju_mulMatMatT(e, d.site_xmat[self._ee_site].reshape(3, 3), self._attitude_goal())
+        mujoco.mju_mulMatMatT(e, self._ee_xmat.reshape(3, 3), self._attitude_goal())
         # Small-angle axis of the rotation that takes the current attitude back to the held one.
         k = -0.5 * self.orientation_gain
         twist = self._twist

@@ -178,13 +178,15 @@ class HumanDistanceConstraint:
         (:meth:`compute_rows_reference` is the numpy version)."""
         n_e, n_j = jacobians.shape[0], jacobians.shape[-1]
         k = self.n_rows(n_e)
-        g, h, scale = np.empty((k, n_j)), np.empty(k), np.empty(k)
+        grad, h, scale = np.empty((k, 3)), np.empty(k), np.empty(k)
         region, pose = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
         _human_rows_kernel(
             critical.distance, critical.d_safe, critical.margin, critical.direction, critical.case,
-            critical.velocity, critical.pose, np.ascontiguousarray(jacobians, dtype=float), self._active,
-            self.eta_d, self.one_jacobian, self.use_zeta, self.MIN_SCALE_DISTANCE, g, h, scale, region, pose,
+            critical.velocity, critical.pose, self._active, self.eta_d, self.one_jacobian, self.use_zeta,
+            self.MIN_SCALE_DISTANCE, grad, h, scale, region, pose,
         )
+        # The Jacobian product in numpy, as the reference does: the same rounding, to the bit.
+        g = -np.matmul(grad.reshape(n_e, k // n_e, 3), jacobians).reshape(-1, n_j)
         return g, h, region, scale, pose
 
     def compute_rows_reference(
@@ -250,12 +252,13 @@ class HumanDistanceConstraint:
 
 @numba.njit(cache=True, nogil=True)
 def _human_rows_kernel(  # pragma: no cover - compiled; held to compute_rows_reference by the tests
-    distance, d_safe, margin, direction, case, velocity, pose, jacobians, active, eta, one_jacobian,
-    use_zeta, min_scale, g, h, scale, region_out, pose_out,
+    distance, d_safe, margin, direction, case, velocity, pose, active, eta, one_jacobian,
+    use_zeta, min_scale, grad, h, scale, region_out, pose_out,
 ):
-    """The rows of :meth:`HumanDistanceConstraint.compute_rows_reference`, with each row's
-    scale and pose, for every entity and active region (or each entity's most critical one)."""
-    n_e, n_j = jacobians.shape[0], jacobians.shape[2]
+    """Per row of :meth:`HumanDistanceConstraint.compute_rows_reference`: the gradient of
+    ``D`` w.r.t. the robot point (the row is ``-grad J``), ``h``, the scale and the pose, for
+    every entity and active region (or each entity's most critical one)."""
+    n_e = distance.shape[0]
     row = 0
     for e in range(n_e):
         n_rows = 1 if one_jacobian else active.shape[0]
@@ -275,8 +278,7 @@ def _human_rows_kernel(  # pragma: no cover - compiled; held to compute_rows_ref
             # Gradient of D w.r.t. the robot point: 2 (p - c) = 2 d u squared, u for the plane.
             f = 1.0 if plane else 2.0 * d
             gx, gy, gz = f * direction[e, r, 0], f * direction[e, r, 1], f * direction[e, r, 2]
-            for j in range(n_j):
-                g[row, j] = -(gx * jacobians[e, 0, j] + gy * jacobians[e, 1, j] + gz * jacobians[e, 2, j])
+            grad[row, 0], grad[row, 1], grad[row, 2] = gx, gy, gz
             hh = eta * ((d - ds) if plane else (d * d - ds * ds))
             if use_zeta:  # dD/dt = -grad . v_closest
                 hh = hh - (gx * velocity[e, r, 0] + gy * velocity[e, r, 1] + gz * velocity[e, r, 2])

@@ -59,9 +59,12 @@ class FilterConfig:
             ``"stop"``: stop, as the thesis does (each row first cut to what the joint box
             reaches in one tick, so that only rows that conflict with each other stop it:
             the thesis had no acceleration limit).
-        solver: the QP backend, ``"daqp"`` (default: on this filter's problems about twice as
-            fast as piqp and exact, where piqp stops at its interior-point tolerance, up to about
-            5e-5 rad/s off on some; ``hri-gym bench perf`` measures both) or ``"piqp"``.
+        solver: the QP backend, ``"piqp"`` (default) or ``"daqp"``. daqp is about twice as
+            fast on this filter's problems and exact where piqp stops at its interior-point
+            tolerance (up to about 5e-5 rad/s off; ``hri-gym bench perf`` measures both), but
+            switching moves the benchmark's relax-heavy episodes (issue 16: 32 of the quick
+            prediction run's 96 episodes, minimum distances by up to 4 cm), so piqp stays the
+            default until the suite's published results are rerun with daqp.
     """
 
     d_safe: Mapping[str, float] = field(default_factory=lambda: {"arms": 0.4, "torso": 0.5, "head": 0.6})
@@ -80,7 +83,7 @@ class FilterConfig:
     max_rejected_frames: int = 3
     solve_timeout: float | None = None
     on_infeasible: str = "relax"
-    solver: str = "daqp"
+    solver: str = "piqp"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "d_safe", check_d_safe(self.d_safe, self.d_safe))

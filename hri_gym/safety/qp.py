@@ -70,11 +70,7 @@ class FilterProblem:
             object.__setattr__(self, "row_pose", np.full(m, -1))
 
     def violation(self, x: np.ndarray) -> float:
-        """Largest constraint violation of ``x`` (0 when feasible; NaN in ``x`` gives NaN).
-        One compiled pass; :meth:`violation_reference` is the numpy version."""
-        return float(_violation(self.G, self.h, self.lower, self.upper, np.asarray(x, dtype=float)))
-
-    def violation_reference(self, x: np.ndarray) -> float:
+        """Largest constraint violation of ``x`` (0 when feasible)."""
         worst = max((self.G @ x - self.h).max(initial=0.0), (self.lower - x).max(), (x - self.upper).max())
         return max(float(worst), 0.0)
 
@@ -85,24 +81,6 @@ class FilterProblem:
     def n_active(self, x: np.ndarray, tol: float = 1e-6) -> int:
         """How many rows hold with equality at ``x`` (``active(x).sum()`` in one compiled pass)."""
         return int(_n_active(self.G, self.h, np.asarray(x, dtype=float), tol))
-
-
-@numba.njit(cache=True, nogil=True)
-def _violation(g, h, lower, upper, x):  # pragma: no cover - compiled; held to violation_reference
-    worst = 0.0
-    nan = False
-    for i in range(g.shape[0]):
-        s = 0.0
-        for j in range(x.shape[0]):
-            s += g[i, j] * x[j]
-        v = s - h[i]
-        nan |= np.isnan(v)
-        worst = max(worst, v)
-    for j in range(x.shape[0]):
-        v = max(lower[j] - x[j], x[j] - upper[j])
-        nan |= np.isnan(x[j])
-        worst = max(worst, v)
-    return np.nan if nan else worst
 
 
 @numba.njit(cache=True, nogil=True)
