@@ -1,4 +1,4 @@
-"""The compiled per-tick kernels agree with their plain references (to 1e-12)."""
+"""The env's compiled per-tick kernels give exactly what their plain references give."""
 
 from __future__ import annotations
 
@@ -9,8 +9,6 @@ import numpy as np
 import hri_gym  # noqa: F401
 from hri_gym.envs import kernels
 from hri_gym.geometry import SkeletonObstacle, pose_region_distances
-
-TOL = 1e-12
 
 
 def test_limit_command_matches_reference() -> None:
@@ -42,8 +40,8 @@ def test_body_blend_matches_reference() -> None:
         base.body.set_keyframes(m, a, b)
         base.body.blend(d, w)
         base.body.blend_reference(other, w)
-        np.testing.assert_allclose(d.mocap_pos, other.mocap_pos, rtol=0, atol=TOL)
-        np.testing.assert_allclose(d.mocap_quat, other.mocap_quat, rtol=0, atol=TOL)
+        np.testing.assert_array_equal(d.mocap_pos, other.mocap_pos)  # bitwise: it feeds the physics
+        np.testing.assert_array_equal(d.mocap_quat, other.mocap_quat)
     env.close()
 
 
@@ -59,7 +57,7 @@ def test_pose_region_distances_match_skeleton_obstacle() -> None:
         if i % 11 == 0:  # a zero-length segment
             pose[2] = pose[1]
         expected = SkeletonObstacle(pose).region_distances(points)
-        np.testing.assert_allclose(pose_region_distances(points, pose), expected, rtol=0, atol=TOL)
+        np.testing.assert_array_equal(pose_region_distances(points, pose), expected)
 
 
 def test_pose_region_distances_non_finite_pose_falls_back() -> None:

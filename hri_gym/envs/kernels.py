@@ -2,8 +2,8 @@
 
 The env runs these at every control tick (1 kHz by default), where numpy's and MuJoCo's
 per-call costs on 3- to 7-element arrays add up to several times the physics step. Each
-kernel does what its reference does, in one compiled call; ``tests/test_env_kernels.py``
-holds them together (to 1e-12).
+kernel does what its reference does, in one compiled call, with the same rounding:
+``tests/test_env_kernels.py`` holds them to the bit (their numbers feed the physics).
 """
 
 from __future__ import annotations
