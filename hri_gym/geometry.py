@@ -929,6 +929,18 @@ _TORSO_REGION = REGIONS.index("torso")
 _REGION_ROW = np.arange(len(REGIONS))[None, :]
 
 
+_ZERO_VELOCITY: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _zero_velocity(n_e: int, n_r: int) -> np.ndarray:
+    """A read-only ``(E, R, 3)`` zero velocity, shared (the same every query without velocities)."""
+    zero = _ZERO_VELOCITY.get((n_e, n_r))
+    if zero is None:
+        zero = _ZERO_VELOCITY[(n_e, n_r)] = np.zeros((n_e, n_r, 3))
+        zero.setflags(write=False)
+    return zero
+
+
 @dataclass(frozen=True, eq=False)
 class CriticalPoints:
     """Per robot point and region, the most critical place of the person over all poses.
@@ -1036,6 +1048,98 @@ def _critical_kernel(  # pragma: no cover - compiled; its results are tested thr
                 out_margin[e, r] = np.nan
 
 
+@numba.njit(cache=True, nogil=True)
+def _slots_kernel(  # pragma: no cover - compiled; held to _slots_reference by the tests
+    pos, ok, region_ds, joint_ds, slot_a, slot_b, slot_c, used, a_out, u_out, inv_uu_out, zero_len_out,
+    ds_a_out, ds_slope_out, missing_out,
+):
+    """:func:`_slots_reference` into the ``*_out`` arrays."""
+    n, (n_r, width) = pos.shape[0], slot_a.shape
+    for r in range(n_r):
+        any_ok = False
+        for p in range(n):
+            for k in range(width):
+                i = p * width + k
+                ja, jb, jc = slot_a[r, k], slot_b[r, k], slot_c[r, k]
+                uu = 0.0
+                for c in range(3):
+                    a = pos[p, ja, c]
+                    u = pos[p, jb, c] - a
+                    a_out[r, i, c], u_out[r, i, c] = a, u
+                    uu += u * u
+                inv_uu_out[r, i] = 1.0 / uu if uu > 1e-24 else 0.0
+                zero_len_out[r, i] = uu <= 1e-24
+                if used[r, k] and ok[p, ja] and ok[p, jb] and ok[p, jc]:
+                    ds_a = region_ds[r] + joint_ds[p, ja]
+                    ds_a_out[r, i] = ds_a
+                    ds_slope_out[r, i] = (region_ds[r] + joint_ds[p, jb]) - ds_a
+                    any_ok = True
+                else:  # unused, or touching a lost joint: marked by a -inf safe distance
+                    ds_a_out[r, i] = -np.inf
+                    ds_slope_out[r, i] = 0.0
+        missing_out[r] = not any_ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _triangle_kernel(  # pragma: no cover - compiled; held to _prepare_triangle_reference by the tests
+    pos, ok, base_ds, joint_ds, ta, tb, tc, tol, p0_out, n_out, m1_out, m2_out, ds_out, pose_out
+):
+    """Per pose with a valid, non-degenerate torso triangle: its first vertex, unit normal,
+    dual edge basis and vertex safe distances; returns how many."""
+    count = 0
+    for p in range(pos.shape[0]):
+        if not (ok[p, ta] and ok[p, tb] and ok[p, tc]):
+            continue
+        p0x, p0y, p0z = pos[p, ta, 0], pos[p, ta, 1], pos[p, ta, 2]
+        e1x, e1y, e1z = pos[p, tb, 0] - p0x, pos[p, tb, 1] - p0y, pos[p, tb, 2] - p0z
+        e2x, e2y, e2z = pos[p, tc, 0] - p0x, pos[p, tc, 1] - p0y, pos[p, tc, 2] - p0z
+        nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+        area2 = np.sqrt(nx * nx + ny * ny + nz * nz)
+        g11 = e1x * e1x + e1y * e1y + e1z * e1z
+        g12 = e1x * e2x + e1y * e2y + e1z * e2z
+        g22 = e2x * e2x + e2y * e2y + e2z * e2z
+        if not area2 > tol * (g11 + g22):
+            continue
+        det = g11 * g22 - g12 * g12
+        p0_out[count, 0], p0_out[count, 1], p0_out[count, 2] = p0x, p0y, p0z
+        n_out[count, 0], n_out[count, 1], n_out[count, 2] = nx / area2, ny / area2, nz / area2
+        m1_out[count, 0] = (g22 * e1x - g12 * e2x) / det
+        m1_out[count, 1] = (g22 * e1y - g12 * e2y) / det
+        m1_out[count, 2] = (g22 * e1z - g12 * e2z) / det
+        m2_out[count, 0] = (g11 * e2x - g12 * e1x) / det
+        m2_out[count, 1] = (g11 * e2y - g12 * e1y) / det
+        m2_out[count, 2] = (g11 * e2z - g12 * e1z) / det
+        ds_out[count, 0] = base_ds + joint_ds[p, ta]
+        ds_out[count, 1] = base_ds + joint_ds[p, tb]
+        ds_out[count, 2] = base_ds + joint_ds[p, tc]
+        pose_out[count] = p
+        count += 1
+    return count
+
+
+def _slots_reference(
+    clean: np.ndarray, ok: np.ndarray, region_ds: np.ndarray, joint_ds: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """The slot arrays of :class:`SkeletonObstacle` in numpy: ``a``, ``u``, ``inv_uu``,
+    ``zero_len``, ``ds_a``, ``ds_slope``, ``missing``."""
+    n = clean.shape[0]
+    a = clean[:, _SLOT_A]  # (P, R, W, 3)
+    b = clean[:, _SLOT_B]
+    n_r, width = _SLOT_A.shape
+    a_r = np.ascontiguousarray(np.moveaxis(a, 1, 0).reshape(n_r, n * width, 3))
+    u_r = np.ascontiguousarray(np.moveaxis(b - a, 1, 0).reshape(n_r, n * width, 3))
+    uu = (u_r * u_r).sum(axis=2)
+    inv_uu = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 1e-24)
+    slot_ok = _SLOT_USED[None] & ok[:, _SLOT_A] & ok[:, _SLOT_B] & ok[:, _SLOT_C]  # (P, R, W)
+    slot_ok = np.moveaxis(slot_ok, 1, 0).reshape(n_r, n * width)
+    ds_a = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_A], 1, 0).reshape(n_r, n * width)
+    ds_b = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_B], 1, 0).reshape(n_r, n * width)
+    return (
+        a_r, u_r, inv_uu, uu <= 1e-24, np.where(slot_ok, ds_a, -np.inf), np.where(slot_ok, ds_b - ds_a, 0.0),
+        ~slot_ok.any(axis=1),
+    )
+
+
 class SkeletonObstacle:
     """The person (``P`` poses: the current one and any predicted ones) as an obstacle.
 
@@ -1084,25 +1188,19 @@ class SkeletonObstacle:
         self.n_poses = n
         all_ok = bool(ok.all())
         clean = pos if all_ok else np.where(ok[..., None], pos, 0.0)  # keeps NaN out of the kernel
-        # Coordinate-first layout (3, R, P * W): slots of a region from all poses side by side.
-        a = clean[:, _SLOT_A]  # (P, R, W, 3)
-        b = clean[:, _SLOT_B]
         n_r, width = _SLOT_A.shape
-        # Slots of a region from all poses side by side: (R, P * W).
-        self._a = np.ascontiguousarray(np.moveaxis(a, 1, 0).reshape(n_r, n * width, 3))
-        self._u = np.ascontiguousarray(np.moveaxis(b - a, 1, 0).reshape(n_r, n * width, 3))
-        uu = (self._u * self._u).sum(axis=2)
-        self._inv_uu = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 1e-24)
-        self._zero_len = uu <= 1e-24
-        slot_ok = _SLOT_USED[None] & ok[:, _SLOT_A] & ok[:, _SLOT_B] & ok[:, _SLOT_C]  # (P, R, W)
-        slot_ok = np.moveaxis(slot_ok, 1, 0).reshape(n_r, n * width)
-        ds_a = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_A], 1, 0).reshape(n_r, n * width)
-        ds_b = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_B], 1, 0).reshape(n_r, n * width)
-        # A slot that is unused or touches a lost joint is marked by a -inf safe distance.
-        self._ds_a = np.where(slot_ok, ds_a, -np.inf)
-        self._ds_slope = np.where(slot_ok, ds_b - ds_a, 0.0)
+        # Slots of a region from all poses side by side: (R, P * W), in one compiled pass
+        # (_slots_reference is the numpy version).
+        self._a, self._u = np.empty((n_r, n * width, 3)), np.empty((n_r, n * width, 3))
+        self._inv_uu, self._ds_a, self._ds_slope = (np.empty((n_r, n * width)) for _ in range(3))
+        self._zero_len = np.empty((n_r, n * width), dtype=np.bool_)
+        self.missing = np.empty(n_r, dtype=np.bool_)
+        _slots_kernel(
+            np.ascontiguousarray(clean), np.ascontiguousarray(ok), region_ds, np.ascontiguousarray(joint_ds),
+            _SLOT_A, _SLOT_B, _SLOT_C, _SLOT_USED, self._a, self._u, self._inv_uu, self._zero_len,
+            self._ds_a, self._ds_slope, self.missing,
+        )
         self._pose = np.repeat(np.arange(n), width)
-        self.missing = ~slot_ok.any(axis=1)
         self.missing.setflags(write=False)
         if velocities is None:
             self._v_a = self._v_b = None
@@ -1114,6 +1212,27 @@ class SkeletonObstacle:
         self._prepare_triangle(clean, ok, region_ds[_TORSO_REGION], joint_ds, velocities)
 
     def _prepare_triangle(
+        self, pos: np.ndarray, ok: np.ndarray, base_ds: float, joint_ds: np.ndarray, velocities: npt.ArrayLike | None
+    ) -> None:
+        """The torso triangle of every pose where it has a plane, in one compiled pass
+        (:meth:`_prepare_triangle_reference` is the numpy version)."""
+        n = pos.shape[0]
+        floats = np.empty((5, n, 3))
+        pose = np.empty(n, dtype=np.int64)
+        count = _triangle_kernel(
+            np.ascontiguousarray(pos), np.ascontiguousarray(ok), float(base_ds), np.ascontiguousarray(joint_ds),
+            _TRI_A, _TRI_B, _TRI_C, _TRI_TOL, floats[0], floats[1], floats[2], floats[3], floats[4], pose,
+        )
+        self._tri_p0, self._tri_n, self._tri_m1, self._tri_m2, self._tri_ds = (f[:count] for f in floats)
+        self._tri_pose = pose[:count]
+        ta, tb, tc = TORSO_TRIANGLE
+        self._tri_v = (
+            None
+            if velocities is None
+            else np.broadcast_to(np.asarray(velocities, float), pos.shape)[self._tri_pose][:, [ta, tb, tc]]
+        )
+
+    def _prepare_triangle_reference(
         self, pos: np.ndarray, ok: np.ndarray, base_ds: float, joint_ds: np.ndarray, velocities: npt.ArrayLike | None
     ) -> None:
         ta, tb, tc = TORSO_TRIANGLE
@@ -1145,16 +1264,19 @@ class SkeletonObstacle:
         """The most critical place per robot point ``(E, 3)`` (or ``(3,)``) and region."""
         p = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
         n_e, n_r = p.shape[0], len(REGIONS)
-        margin, d, ds, t = (np.empty((n_e, n_r)) for _ in range(4))
-        closest, direction, w = (np.empty((n_e, n_r, 3)) for _ in range(3))
-        case, pose, slot, tri = (np.empty((n_e, n_r), dtype=np.int64) for _ in range(4))
+        # Two allocations, viewed as the kernel's outputs (fewer small arrays per tick).
+        floats = np.empty((n_e, n_r, 13))
+        margin, d, ds, t = floats[..., 0], floats[..., 1], floats[..., 2], floats[..., 3]
+        closest, direction, w = floats[..., 4:7], floats[..., 7:10], floats[..., 10:13]
+        ints = np.empty((n_e, n_r, 4), dtype=np.int64)
+        case, pose, slot, tri = ints[..., 0], ints[..., 1], ints[..., 2], ints[..., 3]
         _critical_kernel(
             p, self._a, self._u, self._inv_uu, self._zero_len, self._ds_a, self._ds_slope, self._pose,
             self._tri_p0, self._tri_n, self._tri_m1, self._tri_m2, self._tri_ds, self._tri_pose,
             _TORSO_REGION, margin, d, ds, closest, direction, case, pose, slot, t, tri, w,
         )
         if self._v_a is None or self._v_b is None:
-            velocity = np.zeros((n_e, n_r, 3))
+            velocity = _zero_velocity(n_e, n_r)
         else:
             velocity = self._closest_velocity(slot, t, tri, w)
         return CriticalPoints(
@@ -1176,3 +1298,77 @@ class SkeletonObstacle:
     def region_distances(self, points: npt.ArrayLike) -> np.ndarray:
         """``(E, 3)`` exact distance (m) per robot point and region; NaN for a missing region."""
         return self.query(points).distance
+
+
+# -- one complete pose, distances only (the env's per-step metrics) ---------------------------
+
+_TRI_A, _TRI_B, _TRI_C = TORSO_TRIANGLE
+
+
+@numba.njit(cache=True, nogil=True)
+def _pose_distance_kernel(  # pragma: no cover - compiled; held to SkeletonObstacle by the tests
+    points, pose, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, out
+):
+    """``out[e, r]``: distance from ``points[e]`` to region ``r`` of one complete ``pose``, the
+    arithmetic of :class:`SkeletonObstacle` (its slots, then the torso triangle's interior)."""
+    # The torso triangle's plane and dual edge basis, as SkeletonObstacle._prepare_triangle.
+    p0x, p0y, p0z = pose[tri_a, 0], pose[tri_a, 1], pose[tri_a, 2]
+    e1x, e1y, e1z = pose[tri_b, 0] - p0x, pose[tri_b, 1] - p0y, pose[tri_b, 2] - p0z
+    e2x, e2y, e2z = pose[tri_c, 0] - p0x, pose[tri_c, 1] - p0y, pose[tri_c, 2] - p0z
+    nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+    area2 = np.sqrt(nx * nx + ny * ny + nz * nz)
+    g11 = e1x * e1x + e1y * e1y + e1z * e1z
+    g12 = e1x * e2x + e1y * e2y + e1z * e2z
+    g22 = e2x * e2x + e2y * e2y + e2z * e2z
+    has_tri = area2 > 1e-9 * (g11 + g22)  # _TRI_TOL
+    det = g11 * g22 - g12 * g12
+    m1x = m1y = m1z = m2x = m2y = m2z = 0.0
+    if has_tri:
+        m1x, m1y, m1z = (g22 * e1x - g12 * e2x) / det, (g22 * e1y - g12 * e2y) / det, (g22 * e1z - g12 * e2z) / det
+        m2x, m2y, m2z = (g11 * e2x - g12 * e1x) / det, (g11 * e2y - g12 * e1y) / det, (g11 * e2z - g12 * e1z) / det
+        nx, ny, nz = nx / area2, ny / area2, nz / area2
+    n_r, n_k = slot_a.shape
+    for e in range(points.shape[0]):
+        px, py, pz = points[e, 0], points[e, 1], points[e, 2]
+        for r in range(n_r):
+            best = np.inf
+            for k in range(n_k):
+                if not slot_used[r, k]:
+                    continue
+                ja, jb = slot_a[r, k], slot_b[r, k]
+                ax, ay, az = px - pose[ja, 0], py - pose[ja, 1], pz - pose[ja, 2]
+                ux, uy, uz = pose[jb, 0] - pose[ja, 0], pose[jb, 1] - pose[ja, 1], pose[jb, 2] - pose[ja, 2]
+                uu = ux * ux + uy * uy + uz * uz
+                inv_uu = 1.0 / uu if uu > 1e-24 else 0.0
+                t = (ax * ux + ay * uy + az * uz) * inv_uu
+                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                vx, vy, vz = ax - t * ux, ay - t * uy, az - t * uz
+                d = np.sqrt(vx * vx + vy * vy + vz * vz)
+                if d < best:
+                    best = d
+            if r == tri_region and has_tri:
+                ax, ay, az = px - p0x, py - p0y, pz - p0z
+                w1 = ax * m1x + ay * m1y + az * m1z
+                w2 = ax * m2x + ay * m2y + az * m2z
+                w0 = 1.0 - w1 - w2
+                if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
+                    d = abs(ax * nx + ay * ny + az * nz)
+                    if d < best:
+                        best = d
+            out[e, r] = best
+
+
+def pose_region_distances(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """``(E, 3)`` exact distance (m) from robot points ``(E, 3)`` to each region of one pose
+    ``(9, 3)``: :meth:`SkeletonObstacle.region_distances` of that pose, in one compiled pass
+    (the env measures this every step). A pose with a non-finite joint goes to
+    :class:`SkeletonObstacle` (its regions may be missing)."""
+    p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    h = np.ascontiguousarray(pose, dtype=float)
+    if h.shape != (N_JOINTS, 3):
+        raise ValueError(f"pose must have shape (9, 3); got {h.shape}")
+    if not np.isfinite(h).all():
+        return SkeletonObstacle(h).region_distances(p)
+    out = np.empty((p.shape[0], len(REGIONS)))
+    _pose_distance_kernel(p, h, _SLOT_A, _SLOT_B, _SLOT_USED, _TRI_A, _TRI_B, _TRI_C, _TORSO_REGION, out)
+    return out

@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.envs import kernels
 from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
 from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.registry import make_human
@@ -202,6 +203,11 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._rot_err = np.zeros((3, 3))
         self._jjt = np.zeros((6, 6))
         self._damping_eye = self.dls_damping**2 * np.eye(6)
+        # Views into the MjData buffers (an attribute read makes a new array object each time).
+        d = self.data
+        self._ctrl_view = d.ctrl
+        self._q_arm, self._qd_arm = d.qpos[self._arm], d.qvel[self._arm]
+        self._ee_xmat = d.site_xmat[self._ee_site]
         self._qd_max = self.limits.qd_max.copy()
         self._dqd_max = self.limits.qdd_max * self.control_dt
         self._robot_geoms = robot_geom_mask(m)
@@ -314,8 +320,8 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         if self.action_filter is not None:
             tick = self._tick
             tick.time = t
-            tick.q = d.qpos[self._arm]
-            tick.qd = d.qvel[self._arm]
+            tick.q = self._q_arm  # live views of the state, as d.qpos[:7] is
+            tick.qd = self._qd_arm
             tick.qd_nominal = qd_nom
             tick.v_nominal = v_nom
             tick.qd_previous = self._qd_cmd
@@ -325,12 +331,11 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
                     f"the action filter returned {qd_nom!r}; it must return 7 finite joint "
                     "velocities (rad/s)"
                 )
-        # The robot's own interface: velocity and acceleration limits on the command.
-        prev = self._qd_cmd
-        qd_cmd = np.minimum(np.maximum(qd_nom, -self._qd_max), self._qd_max)
-        qd_cmd = np.minimum(np.maximum(qd_cmd, prev - self._dqd_max), prev + self._dqd_max)
+        # The robot's own interface: velocity and acceleration limits on the command, written
+        # to the actuators (kernels.limit_command_reference is the plain version).
+        qd_cmd = np.empty(N_ARM)
+        kernels.limit_command(qd_nom, self._qd_cmd, self._qd_max, self._dqd_max, qd_cmd, self._ctrl_view)
         self._qd_cmd = qd_cmd
-        d.ctrl[self._arm] = qd_cmd
         mujoco.mj_step(m, d)
         if d.ncon:
             geoms = d.contact.geom[: d.ncon]
@@ -340,7 +345,12 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         return False
 
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
-        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal."""
+        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal.
+
+        MuJoCo's own small dense routines, not a compiled kernel: a Cholesky solve of ours
+        differs from ``mju_cholFactor`` in the last bit, and that bit, fed back through the
+        physics and the filter, moved a relax-heavy benchmark episode by centimetres.
+        """
         m, d = self.model, self.data
         # MuJoCo's small dense-matrix routines: numpy's per-call cost is larger at this size.
         mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._ee_site)
@@ -348,7 +358,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         jac[:3] = self._jacp[:, :N_ARM]
         jac[3:] = self._jacr[:, :N_ARM]
         e = self._rot_err
-        mujoco.mju_mulMatMatT(e, d.site_xmat[self._ee_site].reshape(3, 3), self._attitude_goal())
+        mujoco.mju_mulMatMatT(e, self._ee_xmat.reshape(3, 3), self._attitude_goal())
         # Small-angle axis of the rotation that takes the current attitude back to the held one.
         k = -0.5 * self.orientation_gain
         twist = self._twist

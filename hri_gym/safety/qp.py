@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+import numba
 import numpy as np
 
 #: The QP backends :class:`QPSolver` can use.
@@ -76,6 +77,22 @@ class FilterProblem:
     def active(self, x: np.ndarray, tol: float = 1e-6) -> np.ndarray:
         """``(m,)`` True for rows that hold with equality at ``x``."""
         return np.abs(self.G @ x - self.h) <= tol * (1.0 + np.abs(self.h))
+
+    def n_active(self, x: np.ndarray, tol: float = 1e-6) -> int:
+        """How many rows hold with equality at ``x`` (``active(x).sum()`` in one compiled pass)."""
+        return int(_n_active(self.G, self.h, np.asarray(x, dtype=float), tol))
+
+
+@numba.njit(cache=True, nogil=True)
+def _n_active(g, h, x, tol):  # pragma: no cover - compiled; held to active().sum()
+    n = 0
+    for i in range(g.shape[0]):
+        s = 0.0
+        for j in range(x.shape[0]):
+            s += g[i, j] * x[j]
+        if abs(s - h[i]) <= tol * (1.0 + abs(h[i])):
+            n += 1
+    return n
 
 
 @dataclass(frozen=True)
@@ -157,17 +174,18 @@ class _Daqp:
     }
 
     def __init__(self, max_iter: int) -> None:
-        self.max_iter = max_iter
-
-    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
         import daqp
 
+        self.max_iter = max_iter
+        self._daqp = daqp
+
+    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
         n, m = problem.c.shape[0], problem.h.shape[0]
         upper = np.concatenate((problem.upper, problem.h))
         lower = np.concatenate((problem.lower, np.full(m, -1e30)))
-        x, _, flag, info = daqp.solve(
+        x, _, flag, info = self._daqp.solve(
             np.ascontiguousarray(problem.P), problem.c, np.ascontiguousarray(problem.G), upper,
-            lower, np.zeros(n + m, dtype=np.int32), iter_limit=self.max_iter,
+            lower, np.zeros(n + m, dtype=np.int32), iter_limit=self.max_iter,  # a fresh sense: daqp may mark it
         )
         return (
             np.asarray(x, dtype=float), self._FLAGS.get(flag, FAILED), self._NAMES.get(flag, f"FLAG_{flag}"),
