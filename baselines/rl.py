@@ -19,7 +19,9 @@ TASKS: dict[str, str] = {
     "static_target": "hri_gym/StaticTarget-v0",
     "pick_place": "hri_gym/PickPlace-v0",
 }
-ALGORITHMS = ("sac", "ppo")
+#: ``ppo_lag``: PPO-Lagrangian (baselines/lagrangian.py), a PPO model trained on
+#: ``reward - lambda * cost`` with ``lambda`` adapted to a cost limit.
+ALGORITHMS = ("sac", "ppo", "ppo_lag")
 #: ``none``: trained on the bare env (the policy learns unsafely); ``vfi``: trained behind the
 #: VFI filter (constant-velocity prediction), as it will be evaluated.
 REGIMES = ("none", "vfi")
@@ -52,6 +54,7 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
         "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
     },
 }
+HYPERPARAMETERS["ppo_lag"] = HYPERPARAMETERS["ppo"]
 #: The filter of the ``vfi`` regime, in training and in evaluation.
 VFI_OPTIONS: dict[str, Any] = {"predictor": "constant_velocity", "k_sigma": 0.0, "eta_d": 1.0, "jacobians": 3}
 
@@ -77,7 +80,7 @@ def algorithm_class(algo: str) -> Any:
         raise ImportError(
             'the RL baselines need stable-baselines3: pip install "hri-gym[rl]"'
         ) from None
-    return {"sac": sb3.SAC, "ppo": sb3.PPO}[algo]
+    return {"sac": sb3.SAC, "ppo": sb3.PPO, "ppo_lag": sb3.PPO}[algo]
 
 
 def make_env(task: str, regime: str, seed: int | None = None, **env_options: Any) -> gym.Env:
@@ -105,12 +108,26 @@ def task_of(env_id: str) -> str:
     raise AgentError(f"no RL task runs in {env_id!r}; tasks: {', '.join(f'{t} ({i})' for t, i in TASKS.items())}")
 
 
-def policy_path(task: str, algo: str, regime: str, folder: Path | None = None) -> Path:
-    """The shipped policy file of ``(task, algo, regime)`` (in :data:`POLICY_DIR` by default)."""
+def policy_path(task: str, algo: str, regime: str, folder: Path | None = None, seed: int | None = None) -> Path:
+    """The shipped policy file of ``(task, algo, regime)`` (in :data:`POLICY_DIR` by default):
+    ``<task>-<algo>-<regime>-s<seed>.zip`` for a policy seed, ``<task>-<algo>-<regime>.zip``
+    (the single policies shipped before seeds) for ``seed=None``."""
     _choose("task", task, list(TASKS))
     _choose("algorithm", algo, ALGORITHMS)
     _choose("regime", regime, REGIMES)
-    return (POLICY_DIR if folder is None else folder) / f"{task}-{algo}-{regime}.zip"
+    suffix = "" if seed is None else f"-s{int(seed)}"
+    return (POLICY_DIR if folder is None else folder) / f"{task}-{algo}-{regime}{suffix}.zip"
+
+
+def policy_seeds(task: str, algo: str, regime: str, folder: Path | None = None) -> list[int | None]:
+    """The policy seeds shipped for ``(task, algo, regime)``, sorted; ``[None]`` when only the
+    unseeded file of before is there, ``[]`` when there is none."""
+    base = policy_path(task, algo, regime, folder)
+    pattern = re.compile(re.escape(base.stem) + r"-s(\d+)\.zip$")
+    seeds = sorted(int(m.group(1)) for p in base.parent.glob(base.stem + "-s*.zip") if (m := pattern.match(p.name)))
+    if seeds:
+        return list(seeds)
+    return [None] if base.is_file() else []
 
 
 def normalizer_path(policy: Path) -> Path:
@@ -148,11 +165,19 @@ class Agent:
     obs_var: np.ndarray | None = None
     clip_obs: float = 10.0
     epsilon: float = 1e-8
+    #: ``"features"``: the policy takes the raw observation with
+    #: :func:`baselines.wrappers.task_features` appended (record key ``observation``).
+    observation: str = "raw"
+    task: str | None = None
 
     def reset(self) -> None:
         pass
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.observation == "features" and self.task is not None:
+            from baselines.wrappers import task_features
+
+            obs = task_features(self.task, obs)
         if self.obs_mean is None or self.obs_var is None:
             return obs
         z = (np.asarray(obs, dtype=float) - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
@@ -186,7 +211,7 @@ def load_agent(path: str | Path, env: gym.Env | None = None, algo: str | None = 
     if algo is None:
         algo = record.get("algo")
     if algo is None:
-        found = re.search(r"(?:^|[-_])(sac|ppo)(?:[-_.]|$)", path.stem)
+        found = re.search(r"(?:^|[-_])(sac|ppo_lag|ppo)(?:[-_.]|$)", path.stem)
         if not found:
             raise AgentError(f"{path}: cannot tell the algorithm; pass algo='sac' or 'ppo'")
         algo = found.group(1)
@@ -195,7 +220,9 @@ def load_agent(path: str | Path, env: gym.Env | None = None, algo: str | None = 
         model = cls.load(path, device="cpu")
     except Exception as err:
         raise AgentError(f"{path}: not a {str(algo).upper()} policy file ({type(err).__name__}: {err})") from None
-    agent = Agent(model=model, record=record, path=path)
+    agent = Agent(model=model, record=record, path=path, observation=str(record.get("observation", "raw")))
+    if agent.observation != "raw":
+        agent.task = record.get("task") or task_of(str(record.get("env")))
     norm = normalizer_path(path)
     if norm.is_file():
         import pickle
@@ -215,8 +242,14 @@ def load_agent(path: str | Path, env: gym.Env | None = None, algo: str | None = 
                 f"takes {model.observation_space.shape}: the two files are from different runs"
             )
     if env is not None:
+        env_obs = env.observation_space
+        if agent.observation == "features" and agent.task is not None and isinstance(env_obs, gym.spaces.Box):
+            from baselines.wrappers import FEATURE_SIZE
+
+            n = env_obs.shape[0] + FEATURE_SIZE[agent.task]
+            env_obs = gym.spaces.Box(-np.inf, np.inf, (n,), dtype=np.float64)
         for what, mine, theirs in (
-            ("observation", model.observation_space, env.observation_space),
+            ("observation", model.observation_space, env_obs),
             ("action", model.action_space, env.action_space),
         ):
             if not _same_box(mine, theirs):
@@ -229,6 +262,8 @@ def load_agent(path: str | Path, env: gym.Env | None = None, algo: str | None = 
     return agent
 
 
-def load_shipped(task: str, algo: str, regime: str, env: gym.Env | None = None) -> Agent:
-    """The shipped policy of ``(task, algo, regime)`` (see :func:`policy_path`)."""
-    return load_agent(policy_path(task, algo, regime), env=env, algo=algo)
+def load_shipped(
+    task: str, algo: str, regime: str, env: gym.Env | None = None, seed: int | None = None
+) -> Agent:
+    """The shipped policy of ``(task, algo, regime)`` and policy ``seed`` (see :func:`policy_path`)."""
+    return load_agent(policy_path(task, algo, regime, seed=seed), env=env, algo=algo)

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_LAMBDA_LR
 from baselines.rl import (
     ALGORITHMS,
     HYPERPARAMETERS,
@@ -39,9 +40,10 @@ from baselines.rl import (
     normalizer_path,
     policy_path,
 )
+from baselines.wrappers import OBSERVATIONS, wrap_for_training
 
 #: Default budgets (env steps): each trains in minutes to a quarter of an hour on one core here.
-DEFAULT_STEPS = {"sac": 60_000, "ppo": 200_000}
+DEFAULT_STEPS = {"sac": 60_000, "ppo": 200_000, "ppo_lag": 200_000}
 #: Training runs the control loop (and the filter) at this rate to halve the simulation cost;
 #: the policy acts at 50 Hz either way and is evaluated at the envs' default 1 kHz.
 TRAIN_CONTROL_HZ = 500.0
@@ -64,6 +66,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
     p.add_argument("--ship", action="store_true", help="copy the trained policy to baselines/policies/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--human", default=None, help="the person in training (default: the env's; out_of_reach: none near)")
+    p.add_argument("--observation", default="raw", choices=OBSERVATIONS,
+                   help="features: the raw observation plus target/cube relative to the end-effector")
+    p.add_argument("--random-start", type=int, default=0, metavar="STEPS",
+                   help="start episodes after up to STEPS steps of random drift (default 0: off)")
+    p.add_argument("--person-curriculum", type=int, default=0, metavar="EPISODES",
+                   help="person out of reach in a share of episodes falling to 0 over EPISODES per env")
+    p.add_argument("--cost-limit", type=float, default=DEFAULT_COST_LIMIT,
+                   help=f"ppo_lag: episode cost limit, steps inside (default {DEFAULT_COST_LIMIT})")
+    p.add_argument("--lambda-lr", type=float, default=DEFAULT_LAMBDA_LR,
+                   help=f"ppo_lag: dual learning rate (default {DEFAULT_LAMBDA_LR})")
     return p
 
 
@@ -170,8 +183,11 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     out.mkdir(parents=True, exist_ok=True)
     cls = algorithm_class(args.algo)
     task, regime, hz = args.task, args.regime, args.control_hz
+    env_options: dict[str, Any] = {"control_hz": hz} | ({"human": args.human} if args.human else {})
+    aids = {"observation": args.observation, "random_start": args.random_start,
+            "person_curriculum": args.person_curriculum}
     venv = make_vec_env(
-        lambda: make_env(task, regime, control_hz=hz),
+        lambda: wrap_for_training(make_env(task, regime, **env_options), task, **aids),
         n_envs=args.n_envs,
         seed=args.seed,
         vec_env_cls=SubprocVecEnv if args.subproc else DummyVecEnv,
@@ -190,6 +206,16 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
             import tqdm  # noqa: F401
         except ImportError:
             progress = False
+    penalty = None
+    if args.algo == "ppo_lag":
+        from baselines.lagrangian import CostPenalty, LagrangeMultiplier
+
+        saved = out / "lagrangian.json"
+        multiplier = (
+            LagrangeMultiplier.load(saved) if args.resume and saved.is_file()
+            else LagrangeMultiplier(cost_limit=args.cost_limit, lr=args.lambda_lr)
+        )
+        venv = penalty = CostPenalty(venv, multiplier)
     stats_file = out / "checkpoints" / f"model_vecnormalize_{ckpt[1]}_steps.pkl" if ckpt else None
     if ckpt and args.resume and stats_file is not None and stats_file.is_file():
         venv = VecNormalize.load(str(stats_file), venv)
@@ -197,7 +223,7 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
         # Observations mix radians, m/s and metres. PPO's value targets also get scaled
         # returns; SAC learns from the raw reward (scaling it changes its entropy trade-off).
         venv = VecNormalize(
-            venv, norm_obs=True, norm_reward=args.algo == "ppo", clip_obs=10.0,
+            venv, norm_obs=True, norm_reward=args.algo != "sac", clip_obs=10.0,
             gamma=HYPERPARAMETERS[args.algo]["gamma"],
         )
     if ckpt and args.resume:
@@ -214,15 +240,21 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     done = int(model.num_timesteps)
     stats = _EpisodeStats(args.n_envs)
     t0 = time.perf_counter()
+    callbacks = _callbacks(args, out, steps, stats)
+    if penalty is not None:
+        from baselines.lagrangian import lagrangian_callback
+
+        callbacks.append(lagrangian_callback(penalty, out / "lagrangian.json"))
     if steps > done:
         model.learn(
             total_timesteps=steps - done,
-            callback=_callbacks(args, out, steps, stats),
+            callback=callbacks,
             reset_num_timesteps=not (ckpt and args.resume),
             tb_log_name=f"{args.algo}",
             progress_bar=progress,
         )
-    minutes = (time.perf_counter() - t0) / 60.0
+    wall_s = time.perf_counter() - t0
+    minutes = wall_s / 60.0
     model.save(out / "model.zip")
     venv.save(str(out / "model.vecnormalize.pkl"))
     venv.close()
@@ -239,6 +271,17 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
         "hyperparameters": fit_rollout(hyperparameters(args.algo, steps), steps, args.n_envs),
         "command": "python -m baselines.train " + shlex.join(sys.argv[1:] if argv is None else argv),
         "train_minutes_this_run": round(minutes, 2),
+        "train_wall_s_this_run": round(wall_s, 1),
+        "steps_per_s_this_run": round((int(model.num_timesteps) - done) / wall_s, 1) if wall_s > 0 else None,
+        "human": args.human,
+        **aids,
+        "lagrangian": None if penalty is None else {
+            "cost_limit": penalty.multiplier.cost_limit,
+            "lambda_lr": penalty.multiplier.lr,
+            "lambda_final": penalty.multiplier.value,
+            "updates": len(penalty.multiplier.history),
+            "history_last": penalty.multiplier.history[-10:],
+        },
         "resumed_from": ckpt[1] if ckpt and args.resume else None,
         "episodes_this_run": stats.episodes,
         "last_episodes_return_mean": float(np.mean(stats.returns)) if stats.returns else None,
@@ -250,7 +293,7 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     }
     (out / "model.json").write_text(json.dumps(record, indent=2))
     if args.ship:
-        dest = policy_path(task, args.algo, regime)
+        dest = policy_path(task, args.algo, regime, seed=args.seed)
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(out / "model.zip", dest)
         shutil.copyfile(out / "model.vecnormalize.pkl", normalizer_path(dest))

@@ -24,8 +24,10 @@ changes it: ``noise`` (times the calibrated noise), ``latency`` (s), ``drop_rate
 A condition may also pick the safety ``method`` (``"vfi"``, the default; ``"none"``,
 ``"potential_field"``, ``"separation_monitoring"``, with ``method_options``), its own ``env``,
 ``policy``, ``duration`` and ``quick_duration`` (so one experiment spans both tasks), and an RL
-policy: ``policy = "agent"`` with ``agent`` (``"sac"`` | ``"ppo"``) and ``trained_with``
-(``"none"`` | ``"vfi"``), the shipped ``baselines/policies/<task>-<agent>-<trained_with>.zip``.
+policy: ``policy = "agent"`` with ``agent`` (``"sac"`` | ``"ppo"`` | ``"ppo_lag"``) and ``trained_with``
+(``"none"`` | ``"vfi"``), the shipped ``baselines/policies/<task>-<agent>-<trained_with>-s<seed>.zip``
+(every policy seed shipped runs every episode seed; the unseeded ``...-<trained_with>.zip`` of
+before when no seeded file is there).
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ PERCEPTION_KEYS: dict[str, Any] = {
 }
 POLICIES = ("go_to_target", "pick_place", "agent")
 METHOD_NAMES = ("vfi", "none", "potential_field", "separation_monitoring")
-AGENTS = ("sac", "ppo")
+AGENTS = ("sac", "ppo", "ppo_lag")
 TRAINED_WITH = ("none", "vfi")
 REGIONS = ("arms", "torso", "head")
 
@@ -339,7 +341,7 @@ def load_experiment(path: str | Path) -> Experiment:
         conditions.append(Condition(label, settings))
     for cond in conditions:
         if cond.settings.get("policy", data["policy"]) == "agent" and "agent" not in cond.settings:
-            raise ExperimentError(f"{where}: condition {cond.label!r} has policy 'agent' but no 'agent' (sac or ppo)")
+            raise ExperimentError(f"{where}: condition {cond.label!r} has policy 'agent' but no 'agent' (sac, ppo or ppo_lag)")
     if "recorded" in data:
         _check_recorded_table(f"{where} [recorded]", data["recorded"])
     for cond in conditions:
@@ -435,7 +437,9 @@ def episode_specs(
         if perception is not None:
             # A new calibration is a new episode, not a stored result.
             perception["calibration"] = _calibration_digest()
-        for seed in seeds:
+        # RL rows: every shipped policy seed meets every person seed (mean ± std over both).
+        agent_seeds = _agent_seeds(s.get("env", exp.env), s) if policy == "agent" else [None]
+        for seed, agent_seed in ((x, a) for x in seeds for a in agent_seeds):
             name, human_params = scenario, params
             if scenario == RECORDED:
                 clips = params["clips"]
@@ -452,7 +456,7 @@ def episode_specs(
                 "agent": s.get("agent") if policy == "agent" else None,
                 "trained_with": s.get("trained_with", "none") if policy == "agent" else None,
                 # A retrained policy is a new episode, not a stored result.
-                "agent_file": _agent_digest(s.get("env", exp.env), s) if policy == "agent" else None,
+                "agent_file": _agent_digest(s.get("env", exp.env), s, agent_seed) if policy == "agent" else None,
                 "scenario": name,
                 "scenario_params": human_params,
                 "people": people,
@@ -472,6 +476,8 @@ def episode_specs(
                 "series": seed == series_seed,
                 "version": SUITE_VERSION,
             }
+            if agent_seed is not None:
+                spec["agent_seed"] = int(agent_seed)
             spec["key"] = spec_key(spec)
             specs.append(spec)
     return specs
@@ -487,11 +493,18 @@ def _calibration_digest() -> str:
     return hashlib.sha256(data).hexdigest()[:12]
 
 
-def _agent_digest(env_id: str, settings: dict[str, Any]) -> str | None:
+def _agent_seeds(env_id: str, settings: dict[str, Any]) -> list[int | None]:
+    """The shipped policy seeds of a condition's agent (``[None]``: the unseeded file, or none)."""
+    from baselines.rl import policy_seeds, task_of
+
+    return policy_seeds(task_of(env_id), settings["agent"], settings.get("trained_with", "none")) or [None]
+
+
+def _agent_digest(env_id: str, settings: dict[str, Any], seed: int | None = None) -> str | None:
     """SHA-256 (first 16 hex digits) of the shipped policy a condition uses, None if absent."""
     from baselines.rl import policy_path, task_of
 
-    path = policy_path(task_of(env_id), settings["agent"], settings.get("trained_with", "none"))
+    path = policy_path(task_of(env_id), settings["agent"], settings.get("trained_with", "none"), seed=seed)
     if not path.is_file():
         return None
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]

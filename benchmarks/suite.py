@@ -153,10 +153,10 @@ def is_pick_place(env_id: str) -> bool:
 
 
 def _agent_name(spec: dict[str, Any]) -> str:
-    """``<task>-<agent>-<trained_with>``: the shipped policy file's stem."""
+    """``<task>-<agent>-<trained_with>[-s<seed>]``: the shipped policy file's stem."""
     from baselines.rl import policy_path, task_of
 
-    return policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"]).stem
+    return policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"], seed=spec.get("agent_seed")).stem
 
 
 def clip_available(name: str) -> bool:
@@ -176,7 +176,7 @@ def agent_available(spec: dict[str, Any]) -> tuple[bool, str]:
         from baselines.rl import algorithm_class, policy_path, task_of
 
         algorithm_class(spec["agent"])
-        path = policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"])
+        path = policy_path(task_of(spec["env"]), spec["agent"], spec["trained_with"], seed=spec.get("agent_seed"))
     except Exception as err:
         return False, f"{type(err).__name__}: {err}"
     if not path.is_file():
@@ -193,7 +193,7 @@ def _make_policy(spec: dict[str, Any], env: Any) -> Any:
         return PickPlaceSequencer()
     from baselines.rl import load_shipped, task_of
 
-    return load_shipped(task_of(spec["env"]), spec["agent"], spec["trained_with"], env=env)
+    return load_shipped(task_of(spec["env"]), spec["agent"], spec["trained_with"], env=env, seed=spec.get("agent_seed"))
 
 
 # -- one episode --------------------------------------------------------------------------------

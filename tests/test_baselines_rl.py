@@ -24,6 +24,7 @@ from baselines.rl import (
     load_shipped,
     make_env,
     policy_path,
+    policy_seeds,
 )
 
 
@@ -40,6 +41,11 @@ def test_a_few_hundred_steps_train_save_load_and_act(algo: str, tmp_path: Path) 
     record = json.loads((out / "model.json").read_text())
     assert record["algo"] == algo and record["steps"] == 300 and record["observation_space"] == [57]
     assert record["command"].startswith("python -m baselines.train")
+    assert record["train_wall_s_this_run"] > 0 and record["steps_per_s_this_run"] > 0
+    if algo == "ppo_lag":
+        assert record["lagrangian"]["cost_limit"] == 25.0 and record["lagrangian"]["lambda_final"] >= 0.0
+    else:
+        assert record["lagrangian"] is None
     assert list((out / "tb").rglob("events.out.tfevents.*"))  # TensorBoard log
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     env = gym.make("hri_gym/StaticTarget-v0", control_hz=250)
@@ -121,17 +127,33 @@ def test_unknown_names_are_clear_errors(capsys) -> None:
     assert "invalid choice: 'td3'" in capsys.readouterr().err
 
 
+def test_policy_files_are_named_by_seed_and_old_unseeded_files_still_count(tmp_path: Path) -> None:
+    assert policy_path("static_target", "sac", "vfi", tmp_path).name == "static_target-sac-vfi.zip"
+    assert policy_path("static_target", "sac", "vfi", tmp_path, seed=2).name == "static_target-sac-vfi-s2.zip"
+    assert policy_seeds("static_target", "sac", "vfi", tmp_path) == []
+    policy_path("static_target", "sac", "vfi", tmp_path).write_bytes(b"")
+    assert policy_seeds("static_target", "sac", "vfi", tmp_path) == [None]
+    for seed in (10, 2):
+        policy_path("static_target", "sac", "vfi", tmp_path, seed=seed).write_bytes(b"")
+    (tmp_path / "static_target-sac-vfi-s3.json").write_text("{}")  # a record alone is no policy
+    assert policy_seeds("static_target", "sac", "vfi", tmp_path) == [2, 10]
+    assert policy_seeds("static_target", "sac", "none", tmp_path) == []
+
+
 @pytest.mark.parametrize("task", list(TASKS))
-@pytest.mark.parametrize("algo", ALGORITHMS)
+@pytest.mark.parametrize("algo", ("sac", "ppo"))
 @pytest.mark.parametrize("regime", REGIMES)
 def test_shipped_policies_load_and_act(task: str, algo: str, regime: str) -> None:
-    path = policy_path(task, algo, regime)
-    assert path.is_file(), f"{path.name} is not shipped"
-    record = json.loads(path.with_suffix(".json").read_text())
-    assert record["task"] == task and record["algo"] == algo and record["regime"] == regime
-    assert record["command"].startswith("python -m baselines.train")
+    seeds = policy_seeds(task, algo, regime)
+    assert seeds, f"{policy_path(task, algo, regime).name} is not shipped"
     env = gym.make(TASKS[task])
-    agent = load_shipped(task, algo, regime, env)
-    obs, info = env.reset(seed=0)
-    action = agent(obs, info)
-    assert env.action_space.contains(action.astype(np.float32))
+    for seed in seeds:
+        path = policy_path(task, algo, regime, seed=seed)
+        record = json.loads(path.with_suffix(".json").read_text())
+        assert record["task"] == task and record["algo"] == algo and record["regime"] == regime
+        assert record["command"].startswith("python -m baselines.train")
+        assert seed is None or record["seed"] == seed
+        agent = load_shipped(task, algo, regime, env, seed=seed)
+        obs, info = env.reset(seed=0)
+        action = agent(obs, info)
+        assert env.action_space.contains(action.astype(np.float32))

@@ -1,0 +1,117 @@
+"""`python -m baselines.evaluate`: success of trained policies on their task, with or without a person.
+
+Usage::
+
+    python -m baselines.evaluate baselines/policies/static_target-sac-none-s0.zip --episodes 10
+    python -m baselines.evaluate runs/rl/*/model.zip --human out_of_reach --seconds 20
+
+Success as the benchmark counts it: static target, the end-effector ends within 5 cm of its
+target; pick-and-place, the number of cubes placed (cycles). Episodes run at the envs' default
+1 kHz control rate, seeds ``0..episodes-1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.rl import Agent, load_agent, make_env, task_of
+
+#: The benchmark's success distance (benchmarks/episode_metrics.py).
+SUCCESS_DISTANCE = 0.05
+
+
+@dataclass
+class Evaluation:
+    """Per-episode outcomes of one policy (see :func:`evaluate`)."""
+
+    policy: str
+    task: str
+    regime: str
+    human: str | None
+    seconds: float
+    final_error: list[float] = field(default_factory=list)
+    cycles: list[int] = field(default_factory=list)
+    cost_steps: list[float] = field(default_factory=list)
+
+    @property
+    def success(self) -> float:
+        if self.task == "pick_place":
+            return float(np.mean([c >= 1 for c in self.cycles]))
+        return float(np.mean([e <= SUCCESS_DISTANCE for e in self.final_error]))
+
+    def summary(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["success"] = self.success
+        out["cycles_mean"] = float(np.mean(self.cycles)) if self.cycles else None
+        return out
+
+
+def run_episode(agent: Agent, env: Any, seed: int, steps: int) -> tuple[float, int, float]:
+    """One episode of ``steps``: (final target error m, places, cost steps)."""
+    obs, info = env.reset(seed=seed)
+    agent.reset()
+    cost = 0.0
+    for _ in range(steps):
+        obs, _, terminated, truncated, info = env.step(agent(obs, info))
+        cost += float(info.get("cost", 0.0))
+        if terminated or truncated:
+            break
+    return float(info["target_error"]), int(info.get("places", 0)), cost
+
+
+def evaluate(
+    path: str | Path,
+    episodes: int = 10,
+    seconds: float | None = None,
+    human: str | None = None,
+    regime: str | None = None,
+    first_seed: int = 0,
+) -> Evaluation:
+    """Run the policy at ``path`` for ``episodes`` episodes of ``seconds`` (default: the
+    benchmark's, 9 s static target, 20 s pick-and-place) with ``human`` (default: the env's
+    person) behind the filter of ``regime`` (default: the regime it was trained in)."""
+    agent = load_agent(path)
+    task = agent.record.get("task") or task_of(str(agent.record.get("env")))
+    regime = regime or agent.record.get("regime", "none")
+    seconds = seconds if seconds is not None else (20.0 if task == "pick_place" else 9.0)
+    options: dict[str, Any] = {} if human is None else {"human": human}
+    env = make_env(task, str(regime), **options)
+    load_agent(path, env=env)  # checks the spaces
+    steps = round(seconds / float(env.unwrapped.dt))  # type: ignore[attr-defined]
+    ev = Evaluation(str(path), task, str(regime), human, seconds)
+    try:
+        for i in range(episodes):
+            err, places, cost = run_episode(agent, env, first_seed + i, steps)
+            ev.final_error.append(err)
+            ev.cycles.append(places)
+            ev.cost_steps.append(cost)
+    finally:
+        env.close()
+    return ev
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n")[0])
+    p.add_argument("policies", nargs="+", type=Path)
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seconds", type=float, default=None)
+    p.add_argument("--human", default=None, help="scenario or clip (default: the env's); out_of_reach: no person near")
+    p.add_argument("--regime", default=None, help="filter at evaluation (default: the training regime)")
+    args = p.parse_args(argv)
+    for path in args.policies:
+        ev = evaluate(path, args.episodes, args.seconds, args.human, args.regime)
+        s = ev.summary()
+        print(json.dumps({k: s[k] for k in ("policy", "regime", "human", "seconds", "success", "cycles_mean")}
+                         | {"final_error_mean": float(np.mean(ev.final_error))}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
