@@ -4,6 +4,7 @@ Usage::
 
     python -m baselines.evaluate baselines/policies/static_target-sac-none-s0.zip --episodes 10
     python -m baselines.evaluate runs/rl/*/model.zip --human out_of_reach --seconds 20
+    python -m baselines.evaluate runs/rl/RUN --curve     # every checkpoint of a finished run
 
 Success as the benchmark counts it: static target, the end-effector ends within 5 cm of its
 target; pick-and-place, the number of cubes placed (cycles). Episodes run at the envs' default
@@ -97,19 +98,53 @@ def evaluate(
     return ev
 
 
+def checkpoint_policies(run: Path, into: Path) -> list[tuple[int, Path]]:
+    """The checkpoints of the finished training run ``run`` (``run/model.json`` gives their
+    record) as policy files in ``into``, with the final model: ``[(steps, path), ...]``."""
+    import shutil
+
+    from baselines.rl import normalizer_path
+    from baselines.train import CHECKPOINT
+
+    record = (run / "model.json").read_text()
+    found = []
+    for ckpt in (run / "checkpoints").glob("model_*_steps.zip"):
+        m = CHECKPOINT.search(ckpt.name)
+        norm = run / "checkpoints" / f"model_vecnormalize_{m.group(1)}_steps.pkl" if m else None
+        if m and norm is not None and norm.is_file():
+            dest = into / f"model_{m.group(1)}.zip"
+            shutil.copyfile(ckpt, dest)
+            shutil.copyfile(norm, normalizer_path(dest))
+            dest.with_suffix(".json").write_text(record)
+            found.append((int(m.group(1)), dest))
+    final_steps = int(json.loads(record)["steps"])
+    if all(steps != final_steps for steps, _ in found):
+        found.append((final_steps, run / "model.zip"))
+    return sorted(found)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n")[0])
-    p.add_argument("policies", nargs="+", type=Path)
+    p.add_argument("policies", nargs="+", type=Path, help="policy files (with --curve: run folders)")
+    p.add_argument("--curve", action="store_true", help="evaluate every checkpoint of each run folder")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seconds", type=float, default=None)
     p.add_argument("--human", default=None, help="scenario or clip (default: the env's); out_of_reach: no person near")
     p.add_argument("--regime", default=None, help="filter at evaluation (default: the training regime)")
     args = p.parse_args(argv)
-    for path in args.policies:
-        ev = evaluate(path, args.episodes, args.seconds, args.human, args.regime)
-        s = ev.summary()
-        print(json.dumps({k: s[k] for k in ("policy", "regime", "human", "seconds", "success", "cycles_mean")}
-                         | {"final_error_mean": float(np.mean(ev.final_error))}))
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs: list[tuple[int | None, Path]] = []
+        for path in args.policies:
+            jobs += list(checkpoint_policies(path, Path(tmp))) if args.curve else [(None, path)]
+        for steps, path in jobs:
+            ev = evaluate(path, args.episodes, args.seconds, args.human, args.regime)
+            s = ev.summary()
+            keys = ("policy", "regime", "human", "seconds", "success", "cycles_mean")
+            print(json.dumps({"steps": steps} | {k: s[k] for k in keys}
+                             | {"final_error_mean": round(float(np.mean(ev.final_error)), 4),
+                                "cost_steps_mean": float(np.mean(ev.cost_steps))}), flush=True)
     return 0
 
 

@@ -1,4 +1,4 @@
-"""`python -m baselines.train`: train a SAC or PPO agent on an hri-gym task, with or without the filter.
+"""`python -m baselines.train`: train a SAC, PPO or PPO-Lagrangian agent on an hri-gym task, with or without the filter.
 
 Usage::
 
@@ -9,7 +9,15 @@ Usage::
 Writes ``OUT/model.zip``, ``OUT/model.vecnormalize.pkl`` (the observation normaliser the policy
 needs) and ``OUT/model.json`` (how it was made), ``OUT/checkpoints/`` and
 ``OUT/tb/`` (TensorBoard: ``tensorboard --logdir OUT/tb``). ``--ship`` copies the policy and its
-record to ``baselines/policies/<task>-<algo>-<regime>.zip``, where the benchmark finds it.
+record to ``baselines/policies/<task>-<algo>-<regime>-s<seed>.zip``, where the benchmark finds it
+(it runs every shipped seed). The record holds the command line, the wall time and steps/s.
+
+Training aids (baselines/wrappers.py; they leave the task as it is measured): ``--observation
+features`` (target and cube relative to the end-effector, computed from the raw observation, so
+the policy acts on the registered env), ``--random-start STEPS`` (episodes begin after a random
+drift), ``--person-curriculum EPISODES`` and ``--human out_of_reach`` (no person near).
+``--algo ppo_lag`` is PPO-Lagrangian (baselines/lagrangian.py) with ``--cost-limit`` and
+``--lambda-lr``.
 """
 
 from __future__ import annotations

@@ -46,7 +46,8 @@ levels = [
 
 def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None:
     exp = resolve("baselines")
-    assert len(exp.conditions) == 66  # 2 tasks x (5 scripted + 2 agents x 3 regimes) x 3 people
+    # 2 tasks x (5 scripted + 2 agents x 3 regimes + PPO-Lagrangian x 2) x 3 people
+    assert len(exp.conditions) == 78
     specs = episode_specs(exp, [0], quick=False, series_seed=0)
     envs = {s["env"] for s in specs}
     assert envs == {"hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"}
@@ -57,7 +58,7 @@ def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None
         (a, trained, method)
         for a in ("sac", "ppo")
         for trained, method in (("none", "none"), ("vfi", "vfi"), ("none", "vfi"))
-    }
+    } | {("ppo_lag", "none", "none"), ("ppo_lag", "none", "vfi")}
     recorded = [
         s for s in episode_specs(exp, [0, 1, 12], quick=False, series_seed=0)
         if s["condition"].startswith("static/") and s["condition"].endswith("/recorded")
@@ -153,3 +154,38 @@ def test_recorded_clips_run_when_the_data_is_here_and_are_skipped_without(tmp_pa
     assert set(rows) == {"rec/none", "rec/apf"}
     assert rows["rec/none"]["scenario"] == "buetepage/waving/pair_1_rec_0_user_1"
     assert {r["status"] for r in rows.values()} == {"ok"}
+
+
+def test_rl_rows_run_every_shipped_policy_seed(tmp_path: Path, monkeypatch) -> None:
+    import shutil
+
+    import baselines.rl
+
+    shipped = baselines.rl.policy_path("static_target", "sac", "none")
+    if not shipped.is_file():
+        shipped = baselines.rl.policy_path("static_target", "sac", "none", seed=baselines.rl.policy_seeds("static_target", "sac", "none")[0])
+    folder = tmp_path / "policies"
+    folder.mkdir()
+    for seed in (0, 4):
+        dest = baselines.rl.policy_path("static_target", "sac", "none", folder, seed=seed)
+        for src, dst in ((shipped, dest), (baselines.rl.normalizer_path(shipped), baselines.rl.normalizer_path(dest))):
+            shutil.copyfile(src, dst)
+        dest.with_suffix(".json").write_text(shipped.with_suffix(".json").read_text())
+    monkeypatch.setattr(baselines.rl, "POLICY_DIR", folder)
+    head, _, _ = TINY.partition("[[axis]]")
+    path = tmp_path / "seeds.toml"
+    path.write_text(
+        head + '[[axis]]\nname = "c"\nlevels = [{ label = "none", method = "none" }, '
+        '{ label = "sac", policy = "agent", agent = "sac", trained_with = "none", method = "none" }]\n'
+    )
+    specs = episode_specs(load_experiment(path), [0, 1], quick=False, series_seed=0)
+    agent_specs = [s for s in specs if s["policy"] == "agent"]
+    assert sorted((s["seed"], s["agent_seed"]) for s in agent_specs) == [(0, 0), (0, 4), (1, 0), (1, 4)]
+    assert len({s["key"] for s in agent_specs}) == 4
+    assert all("agent_seed" not in s for s in specs if s["policy"] != "agent")
+    out = tmp_path / "out"
+    assert suite.main([str(path), "--seeds", "1", "--out", str(out), "--workers", "1", "--no-plots"]) == 0
+    with (out / "episodes.csv").open() as f:
+        rows = [r for r in csv.DictReader(f) if r["condition"] == "sac"]
+    assert len(rows) == 2 and {r["status"] for r in rows} == {"ok"}
+    assert "| sac | 2 |" in (out / "summary.md").read_text()
