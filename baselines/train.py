@@ -81,6 +81,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="start episodes after up to STEPS steps of random drift (default 0: off)")
     p.add_argument("--person-curriculum", type=int, default=0, metavar="EPISODES",
                    help="person out of reach in a share of episodes falling to 0 over EPISODES per env")
+    p.add_argument("--episode-steps", type=int, default=0, metavar="STEPS",
+                   help="truncate training episodes after STEPS steps (default 0: the registered limit)")
     p.add_argument("--cost-limit", type=float, default=DEFAULT_COST_LIMIT,
                    help=f"ppo_lag: episode cost limit, steps inside (default {DEFAULT_COST_LIMIT})")
     p.add_argument("--lambda-lr", type=float, default=DEFAULT_LAMBDA_LR,
@@ -193,7 +195,7 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     task, regime, hz = args.task, args.regime, args.control_hz
     env_options: dict[str, Any] = {"control_hz": hz} | ({"human": args.human} if args.human else {})
     aids = {"observation": args.observation, "random_start": args.random_start,
-            "person_curriculum": args.person_curriculum}
+            "person_curriculum": args.person_curriculum, "episode_steps": args.episode_steps}
     venv = make_vec_env(
         lambda: wrap_for_training(make_env(task, regime, **env_options), task, **aids),
         n_envs=args.n_envs,

@@ -142,14 +142,19 @@ def wrap_for_training(
     observation: str = "raw",
     random_start: int = 0,
     person_curriculum: int = 0,
+    episode_steps: int = 0,
 ) -> gym.Env:
     """``env`` (from :func:`baselines.rl.make_env`) with the training aids asked for:
     the person curriculum over ``person_curriculum`` episodes, a random start of up to
-    ``random_start`` steps, and ``observation="features"``."""
+    ``random_start`` steps, episodes truncated after ``episode_steps`` (0: the registered
+    limit; shorter episodes give more starts per step, and truncation is not termination, so
+    the learner bootstraps through it), and ``observation="features"``."""
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {OBSERVATIONS}; got {observation!r}")
     if person_curriculum > 0:
         env = PersonCurriculum(env, person_curriculum)
+    if episode_steps > 0:
+        env = gym.wrappers.TimeLimit(env, max_episode_steps=episode_steps)
     if random_start > 0:
         env = RandomStart(env, random_start)
     if observation == "features":

@@ -100,3 +100,11 @@ def test_a_policy_trained_on_features_acts_on_the_registered_env(tmp_path: Path)
     agent = load_agent(out / "model.zip", env=env)
     obs, info = env.reset(seed=0)
     assert env.action_space.contains(agent(obs, info).astype(np.float32))
+
+
+def test_training_episodes_can_be_truncated_early() -> None:
+    env = wrap_for_training(make_env("static_target", "none", control_hz=250.0, human="out_of_reach"),
+                            "static_target", episode_steps=4)
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(3))[2:4] for _ in range(4)]
+    assert ends == [(False, False)] * 3 + [(False, True)]  # truncated, not terminated
