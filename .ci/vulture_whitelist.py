@@ -16,6 +16,7 @@ _.coeffs  # pyrealsense2 intrinsics and software-device frames (live/camera/real
 _.domain
 _.frame_number
 _.timestamp
+_._on_rollout_end  # stable-baselines3 callback hook, called by SB3 (baselines/lagrangian.py)
 _.eps_abs  # piqp solver settings (safety/qp.py)
 _.eps_rel
 _.preconditioner_reuse_on_update

@@ -136,9 +136,11 @@ def is_pick_place(env_id: str) -> bool:
 
 
 def _agent_name(spec: dict[str, Any]) -> str:
-    """``<task>-<agent>-<trained_with>``: the shipped policy file's stem."""
+    """``<task>-<agent>-<trained_with>[-s<seed>]``: the shipped policy file's stem."""
     rl = baselines_module("rl")
-    return rl.policy_path(rl.task_of(spec["env"]), spec["agent"], spec["trained_with"]).stem
+    return rl.policy_path(
+        rl.task_of(spec["env"]), spec["agent"], spec["trained_with"], seed=spec.get("agent_seed")
+    ).stem
 
 
 def clip_available(name: str) -> bool:
@@ -157,7 +159,9 @@ def agent_available(spec: dict[str, Any]) -> tuple[bool, str]:
     try:
         rl = baselines_module("rl")
         rl.algorithm_class(spec["agent"])
-        path = rl.policy_path(rl.task_of(spec["env"]), spec["agent"], spec["trained_with"])
+        path = rl.policy_path(
+            rl.task_of(spec["env"]), spec["agent"], spec["trained_with"], seed=spec.get("agent_seed")
+        )
     except Exception as err:
         return False, f"{type(err).__name__}: {err}"
     if not path.is_file():
@@ -173,7 +177,9 @@ def _make_policy(spec: dict[str, Any], env: Any) -> Any:
     if spec["policy"] == "pick_place":
         return PickPlaceSequencer()
     rl = baselines_module("rl")
-    return rl.load_shipped(rl.task_of(spec["env"]), spec["agent"], spec["trained_with"], env=env)
+    return rl.load_shipped(
+        rl.task_of(spec["env"]), spec["agent"], spec["trained_with"], env=env, seed=spec.get("agent_seed")
+    )
 
 
 # -- one episode --------------------------------------------------------------------------------
