@@ -1,13 +1,12 @@
-"""Time the exact geometry on the safety filter's hot path: skeleton distances + per-region minimum.
+"""Time the exact geometry on the safety filter's hot path: :class:`SkeletonObstacle`.
 
 Run ``python -m benchmarks.bench_geometry``. Prints the mean microseconds per call for 1 and 3
 robot points against 1 and 51 poses (the current pose plus 50 predicted ones):
 
-* ``raw``: ``skeleton_distances(points, poses)`` from arrays, then ``region_min()``;
-* ``prepared``: the poses prepared once with ``human_primitives`` (as at 30 Hz camera frames),
-  then ``skeleton_distances`` + ``region_min()`` per control tick;
-* ``prepared+d_safe``: the same with per-(pose, joint) and per-region safe distances;
-* ``overall``: prepared, then ``overall_min()`` (the thesis's one-Jacobian variant).
+* ``prepare``: ``SkeletonObstacle(poses)``, the pose-only work (once per 30 Hz camera frame);
+* ``prepare+d_safe``: the same with per-region and per-(pose, joint) safe distances;
+* ``query``: ``obstacle.query(points)`` per control tick, the per-region most critical place;
+* ``query+d_safe``: the same on the obstacle with safe distances.
 """
 
 from __future__ import annotations
@@ -19,12 +18,7 @@ from functools import partial
 
 import numpy as np
 
-from hri_gym.geometry import (
-    ClosestPrimitive,
-    HumanPrimitives,
-    human_primitives,
-    skeleton_distances,
-)
+from hri_gym.geometry import SkeletonObstacle
 
 # An upright person 0.6 m in front of the robot base, facing it (metres).
 _PERSON = np.array(
@@ -51,19 +45,6 @@ def _mean_us(fn: Callable[[], object], repeats: int) -> float:
     return (time.perf_counter() - start) / repeats * 1e6
 
 
-def _regions(
-    points: np.ndarray,
-    poses: np.ndarray | HumanPrimitives,
-    d_safe: np.ndarray | None = None,
-    d_region: np.ndarray | None = None,
-) -> ClosestPrimitive:
-    return skeleton_distances(points, poses).region_min(d_safe, d_region)
-
-
-def _overall(points: np.ndarray, poses: HumanPrimitives) -> ClosestPrimitive:
-    return skeleton_distances(points, poses).overall_min()
-
-
 def run(repeats: int = 2000, seed: int = 0) -> list[dict[str, float]]:
     """Return one row per (robot points, poses) case with the mean microseconds per call."""
     rng = np.random.default_rng(seed)
@@ -74,18 +55,19 @@ def run(repeats: int = 2000, seed: int = 0) -> list[dict[str, float]]:
             points = rng.normal(scale=0.2, size=(n_points, 3)) + np.array([0.3, 0.0, 1.1])
             poses = _PERSON[None] + rng.normal(scale=0.02, size=(n_poses, 9, 3))
             d_safe = rng.uniform(0.0, 0.05, size=(n_poses, 9))
-            prepared = human_primitives(poses)
+            plain = SkeletonObstacle(poses)
+            safe = SkeletonObstacle(poses, d_safe_region=d_region, d_safe_joint=d_safe)
             rows.append(
                 {
                     "points": n_points,
                     "poses": n_poses,
-                    "raw": _mean_us(partial(_regions, points, poses), repeats),
-                    "prepared": _mean_us(partial(_regions, points, prepared), repeats),
-                    "prepared+d_safe": _mean_us(
-                        partial(_regions, points, prepared, d_safe, d_region), repeats
+                    "prepare": _mean_us(partial(SkeletonObstacle, poses), repeats),
+                    "prepare+d_safe": _mean_us(
+                        partial(SkeletonObstacle, poses, d_safe_region=d_region, d_safe_joint=d_safe),
+                        repeats,
                     ),
-                    "overall": _mean_us(partial(_overall, points, prepared), repeats),
-                    "human_primitives": _mean_us(partial(human_primitives, poses), repeats),
+                    "query": _mean_us(partial(plain.query, points), repeats),
+                    "query+d_safe": _mean_us(partial(safe.query, points), repeats),
                 }
             )
     return rows
@@ -96,8 +78,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=2000, help="calls per measurement")
     args = parser.parse_args(argv)
     rows = run(args.repeats)
-    cols = ["raw", "prepared", "prepared+d_safe", "overall", "human_primitives"]
-    print("mean microseconds per call (skeleton_distances + region min unless noted)")
+    cols = ["prepare", "prepare+d_safe", "query", "query+d_safe"]
+    print("mean microseconds per call (SkeletonObstacle)")
     header = f"{'points':>6} {'poses':>5} " + " ".join(f"{c:>16}" for c in cols)
     print(header)
     print("-" * len(header))

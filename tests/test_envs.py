@@ -6,13 +6,13 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from geometry_reference import region_distances
 from gymnasium.utils.env_checker import check_env
 from people import walking_person
 
 import hri_gym  # noqa: F401
 from hri_gym.envs.pick_place_v0 import PickPlaceEnv
 from hri_gym.envs.static_target_v0 import StaticTargetEnv
-from hri_gym.geometry import region_distances
 from hri_gym.humans import ArrayHuman
 from hri_gym.humans.perception import PerceptionModel
 from hri_gym.humans.skeleton import REGIONS

@@ -1,5 +1,6 @@
 """Tests of hri_gym.geometry against brute force: primitives, cases, skeleton regions, gradients."""
 
+import geometry_reference as gref
 import numpy as np
 import pytest
 
@@ -90,11 +91,11 @@ def finite_diff_grad(f, p, h=1e-6):
 # Primitives
 # ---------------------------------------------------------------------------------------------
 def test_point_point_basic_and_direction():
-    r = geo.point_point([1.0, 2.0, 2.0], [0.0, 0.0, 0.0])
+    r = gref.point_point([1.0, 2.0, 2.0], [0.0, 0.0, 0.0])
     assert r.distance == pytest.approx(3.0)
     np.testing.assert_allclose(r.closest, [0.0, 0.0, 0.0])
     np.testing.assert_allclose(r.direction, [1 / 3, 2 / 3, 2 / 3])
-    same = geo.point_point([0.5, 0.5, 0.5], [0.5, 0.5, 0.5])
+    same = gref.point_point([0.5, 0.5, 0.5], [0.5, 0.5, 0.5])
     assert same.distance == 0.0
     np.testing.assert_array_equal(same.direction, 0.0)
 
@@ -111,7 +112,7 @@ def test_point_segment_against_dense_sampling():
                 b + rng.uniform(0.05, 0.5, (3, 1)) * ab + rng.normal(scale=0.1, size=(3, 3)),
             ]
         )
-        r = geo.point_segment(p, a, b)
+        r = gref.point_segment(p, a, b)
         samples = dense_segment(a, b)
         ref = brute_min(p, samples)
         spacing = np.linalg.norm(ab) / (len(samples) - 1)
@@ -126,7 +127,7 @@ def test_point_segment_against_dense_sampling():
 def test_point_segment_cases():
     a, b = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
     p = np.array([[0.3, 0.4, 0.0], [-0.5, 0.1, 0.2], [1.7, -0.3, 0.0]])
-    r = geo.point_segment(p, a, b)
+    r = gref.point_segment(p, a, b)
     np.testing.assert_array_equal(r.case, [geo.SEGMENT, geo.POINT, geo.POINT])
     np.testing.assert_array_equal(r.vertex, [-1, 0, 1])
     np.testing.assert_allclose(r.t, [0.3, 0.0, 1.0])
@@ -138,7 +139,7 @@ def test_point_segment_cases():
 def test_point_segment_degenerate():
     a = np.array([0.2, -0.1, 0.5])
     for b in (a, a + 1e-14):
-        r = geo.point_segment([[1.0, 1.0, 1.0], [0.2, -0.1, 0.5]], a, b)
+        r = gref.point_segment([[1.0, 1.0, 1.0], [0.2, -0.1, 0.5]], a, b)
         assert r.degenerate.all()
         np.testing.assert_array_equal(r.case, geo.POINT)
         np.testing.assert_array_equal(r.t, 0.0)
@@ -184,7 +185,7 @@ def test_point_triangle_against_dense_sampling_and_cases():
         a, b, c = random_triangle(rng)
         queries = _triangle_queries(rng, a, b, c)
         p = np.array([q[0] for q in queries] + list(rng.normal(size=(4, 3)) * 0.5))
-        r = geo.point_triangle(p, a, b, c)
+        r = gref.point_triangle(p, a, b, c)
         n_grid = 200
         ref = brute_min(p, dense_triangle(a, b, c, n_grid))
         cell = max(np.linalg.norm(b - a), np.linalg.norm(c - a), np.linalg.norm(c - b)) / n_grid
@@ -207,7 +208,7 @@ def test_point_triangle_closest_lies_on_triangle():
     for _ in range(10):
         a, b, c = random_triangle(rng)
         p = rng.normal(size=(50, 3)) * 0.6
-        r = geo.point_triangle(p, a, b, c)
+        r = gref.point_triangle(p, a, b, c)
         w = r.weights
         assert np.all(w >= -1e-12)
         np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-12)
@@ -225,7 +226,7 @@ def test_point_triangle_closest_lies_on_triangle():
 
 def test_triangle_normal_orientation_and_signed_distance_flip():
     a, b, c = np.eye(3)  # right-hand rule: normal along (1, 1, 1)
-    r = geo.point_triangle([1.0, 1.0, 1.0], a, b, c)
+    r = gref.point_triangle([1.0, 1.0, 1.0], a, b, c)
     np.testing.assert_allclose(r.normal, np.ones(3) / np.sqrt(3))
     rng = np.random.default_rng(RNG_SEED + 3)
     for _ in range(20):
@@ -235,21 +236,21 @@ def test_triangle_normal_orientation_and_signed_distance_flip():
         n = np.cross(b - a, c - a)
         n /= np.linalg.norm(n)
         h = rng.uniform(0.01, 0.5)
-        up = geo.point_triangle(q + h * n, a, b, c)
-        down = geo.point_triangle(q - h * n, a, b, c)
+        up = gref.point_triangle(q + h * n, a, b, c)
+        down = gref.point_triangle(q - h * n, a, b, c)
         assert up.case == down.case == geo.PLANE
         assert up.signed_distance == pytest.approx(h)
         assert down.signed_distance == pytest.approx(-h)
         np.testing.assert_allclose(up.closest, q, atol=1e-12)
         np.testing.assert_allclose(down.closest, q, atol=1e-12)
         # Swapping two vertices flips the orientation.
-        swapped = geo.point_triangle(q + h * n, b, a, c)
+        swapped = gref.point_triangle(q + h * n, b, a, c)
         assert swapped.signed_distance == pytest.approx(-h)
 
 
 def test_torso_normal_points_the_way_the_person_faces():
     a, b, c = (UPRIGHT[j] for j in sk.TORSO_TRIANGLE)
-    r = geo.point_triangle(UPRIGHT[sk.TORSO] + np.array([1.0, 0.0, 0.1]), a, b, c)
+    r = gref.point_triangle(UPRIGHT[sk.TORSO] + np.array([1.0, 0.0, 0.1]), a, b, c)
     assert r.normal[0] > 0.99  # the person faces +x
     assert r.signed_distance > 0 and r.case == geo.PLANE
 
@@ -275,7 +276,7 @@ def test_point_triangle_degenerate(tri):
         b, c = a.copy(), a.copy()
         samples = a[None]
     p = rng.normal(size=(30, 3)) * 0.6
-    r = geo.point_triangle(p, a, b, c)
+    r = gref.point_triangle(p, a, b, c)
     assert r.degenerate.all()
     assert not (r.case == geo.PLANE).any()
     assert np.isnan(r.signed_distance).all() and np.isnan(r.normal).all()
@@ -291,15 +292,15 @@ def test_vectorised_primitives_equal_single_calls():
     p = rng.normal(size=(12, 3))
     a, b, c = (rng.normal(size=(12, 3)) for _ in range(3))
     vec = {
-        "pp": geo.point_point(p, a),
-        "ps": geo.point_segment(p, a, b),
-        "pt": geo.point_triangle(p, a, b, c),
+        "pp": gref.point_point(p, a),
+        "ps": gref.point_segment(p, a, b),
+        "pt": gref.point_triangle(p, a, b, c),
     }
     for i in range(len(p)):
         single = {
-            "pp": geo.point_point(p[i], a[i]),
-            "ps": geo.point_segment(p[i], a[i], b[i]),
-            "pt": geo.point_triangle(p[i], a[i], b[i], c[i]),
+            "pp": gref.point_point(p[i], a[i]),
+            "ps": gref.point_segment(p[i], a[i], b[i]),
+            "pt": gref.point_triangle(p[i], a[i], b[i], c[i]),
         }
         for key, res in single.items():
             for name, value in vars(res).items():
@@ -308,14 +309,14 @@ def test_vectorised_primitives_equal_single_calls():
                 )
                 assert np.shape(value) == np.shape(getattr(vec[key], name)[i])
     # Broadcasting: (N, 1, 3) points against (M, 3) triangles.
-    tri = geo.point_triangle(p[:, None], a[None, :4], b[None, :4], c[None, :4])
+    tri = gref.point_triangle(p[:, None], a[None, :4], b[None, :4], c[None, :4])
     assert tri.distance.shape == (12, 4) and tri.closest.shape == (12, 4, 3)
-    assert tri.distance[3, 2] == pytest.approx(geo.point_triangle(p[3], a[2], b[2], c[2]).distance)
+    assert tri.distance[3, 2] == pytest.approx(gref.point_triangle(p[3], a[2], b[2], c[2]).distance)
 
 
 def test_primitive_input_errors():
     with pytest.raises(ValueError, match=r"\(\.\.\., 3\)"):
-        geo.point_segment([1.0, 2.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+        gref.point_segment([1.0, 2.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -326,17 +327,17 @@ def test_squared_distance_gradient_is_two_p_minus_closest():
     a, b, c = random_triangle(rng)
     seen = set()
     for q, _case, _ in _triangle_queries(rng, a, b, c):
-        r = geo.point_triangle(q, a, b, c)
-        grad = finite_diff_grad(lambda x: geo.point_triangle(x, a, b, c).distance ** 2, q)
+        r = gref.point_triangle(q, a, b, c)
+        grad = finite_diff_grad(lambda x: gref.point_triangle(x, a, b, c).distance ** 2, q)
         np.testing.assert_allclose(grad, 2 * (q - r.closest), atol=1e-7)
         seen.add(int(r.case))
     assert seen == {geo.POINT, geo.SEGMENT, geo.PLANE}
     for p in (rng.normal(size=3), a - 0.3 * (b - a) + 0.1):  # interior and endpoint segment cases
-        rs = geo.point_segment(p, a, b)
-        grad = finite_diff_grad(lambda x: geo.point_segment(x, a, b).distance ** 2, p)
+        rs = gref.point_segment(p, a, b)
+        grad = finite_diff_grad(lambda x: gref.point_segment(x, a, b).distance ** 2, p)
         np.testing.assert_allclose(grad, 2 * (p - rs.closest), atol=1e-7)
     p = rng.normal(size=3)
-    grad = finite_diff_grad(lambda x: geo.point_point(x, a).distance ** 2, p)
+    grad = finite_diff_grad(lambda x: gref.point_point(x, a).distance ** 2, p)
     np.testing.assert_allclose(grad, 2 * (p - a), atol=1e-7)
 
 
@@ -346,21 +347,21 @@ def test_signed_plane_distance_gradient_is_the_normal():
         a, b, c = random_triangle(rng)
         p = rng.normal(size=3)
         grad = finite_diff_grad(
-            lambda x, a=a, b=b, c=c: geo.point_triangle(x, a, b, c).signed_distance, p
+            lambda x, a=a, b=b, c=c: gref.point_triangle(x, a, b, c).signed_distance, p
         )
-        np.testing.assert_allclose(grad, geo.point_triangle(p, a, b, c).normal, atol=1e-8)
+        np.testing.assert_allclose(grad, gref.point_triangle(p, a, b, c).normal, atol=1e-8)
 
 
 def test_skeleton_gradient_of_critical_rows():
     rng = np.random.default_rng(RNG_SEED + 8)
     poses = random_poses(rng, 3)
     for p in rng.normal(size=(6, 3)) * 0.3 + UPRIGHT[sk.TORSO] + np.array([0.35, 0.0, 0.1]):
-        rm = geo.skeleton_distances(p, poses).region_min()
+        rm = gref.skeleton_distances(p, poses).region_min()
         for g in range(3):
             pose, prim = rm.pose[0, g], rm.primitive[0, g]
 
             def f(x, pose=pose, prim=prim):
-                return geo.skeleton_distances(x, poses).distance[0, pose, prim]
+                return gref.skeleton_distances(x, poses).distance[0, pose, prim]
 
             if rm.case[0, g] == geo.PLANE:
                 np.testing.assert_allclose(
@@ -394,18 +395,18 @@ def test_skeleton_distances_equal_primitive_calls():
     pts[0] = poses[0, list(sk.TORSO_TRIANGLE)].mean(axis=0) + np.array(
         [0.2, 0.0, 0.0]
     )  # in front of the chest
-    sd = geo.skeleton_distances(pts, poses)
+    sd = gref.skeleton_distances(pts, poses)
     assert sd.distance.shape == (3, 4, 17) and sd.closest.shape == (3, 4, 17, 3)
     for e, p in enumerate(pts):
         for q, pose in enumerate(poses):
             for j in range(sk.N_JOINTS):
-                rp = geo.point_point(p, pose[j])
+                rp = gref.point_point(p, pose[j])
                 assert sd.distance[e, q, j] == pytest.approx(float(rp.distance), abs=1e-14)
                 assert sd.case[e, q, j] == geo.POINT and sd.joint[e, q, j] == j
                 np.testing.assert_allclose(sd.closest[e, q, j], pose[j])
             for s, (ja, jb) in enumerate(sk.SEGMENTS):
                 k = sk.N_JOINTS + s
-                rs = geo.point_segment(p, pose[ja], pose[jb])
+                rs = gref.point_segment(p, pose[ja], pose[jb])
                 assert sd.distance[e, q, k] == pytest.approx(float(rs.distance), abs=1e-14)
                 assert sd.case[e, q, k] == rs.case
                 np.testing.assert_allclose(sd.closest[e, q, k], rs.closest, atol=1e-14)
@@ -417,7 +418,7 @@ def test_skeleton_distances_equal_primitive_calls():
                 else:
                     assert sd.edge[e, q, k] == s
             ta, tb, tc = (pose[j] for j in sk.TORSO_TRIANGLE)
-            rt = geo.point_triangle(p, ta, tb, tc)
+            rt = gref.point_triangle(p, ta, tb, tc)
             k = geo.TRIANGLE_INDEX
             assert sd.distance[e, q, k] == pytest.approx(float(rt.distance), abs=1e-14)
             assert sd.case[e, q, k] == rt.case
@@ -443,22 +444,22 @@ def test_prepared_primitives_and_single_pose_shapes():
     rng = np.random.default_rng(RNG_SEED + 10)
     poses = random_poses(rng, 5)
     pts = rng.normal(size=(2, 3))
-    raw = geo.skeleton_distances(pts, poses)
-    prepared = geo.skeleton_distances(pts, geo.human_primitives(poses))
+    raw = gref.skeleton_distances(pts, poses)
+    prepared = gref.skeleton_distances(pts, gref.human_primitives(poses))
     np.testing.assert_array_equal(raw.distance, prepared.distance)
-    one = geo.skeleton_distances(pts[0], poses[2])
+    one = gref.skeleton_distances(pts[0], poses[2])
     assert one.distance.shape == (1, 1, 17)
     np.testing.assert_allclose(one.distance[0, 0], raw.distance[0, 2])
     with pytest.raises(ValueError, match="valid"):
-        geo.skeleton_distances(pts, geo.human_primitives(poses), valid=np.ones(9, bool))
+        gref.skeleton_distances(pts, gref.human_primitives(poses), valid=np.ones(9, bool))
 
 
 def test_region_min_equals_dense_body_brute_force():
     rng = np.random.default_rng(RNG_SEED + 11)
     poses = random_poses(rng, 3)
     pts = rng.normal(size=(8, 3)) * 0.35 + UPRIGHT[sk.TORSO] + np.array([0.3, 0.0, 0.1])
-    rm = geo.skeleton_distances(pts, poses).region_min()
-    om = geo.overall_min(geo.skeleton_distances(pts, poses))
+    rm = gref.skeleton_distances(pts, poses).region_min()
+    om = gref.overall_min(gref.skeleton_distances(pts, poses))
     assert rm.distance.shape == (8, 3) and rm.closest.shape == (8, 3, 3)
     ref = np.full((8, 3), np.inf)
     ref_pose = np.zeros((8, 3), dtype=int)
@@ -473,7 +474,7 @@ def test_region_min_equals_dense_body_brute_force():
     assert np.all(rm.distance <= ref + 1e-12)
     assert np.all(ref - rm.distance <= 2e-3)  # the triangle grid's cell size
     np.testing.assert_allclose(om.distance, rm.distance.min(axis=1))
-    np.testing.assert_allclose(geo.region_distances(pts, poses), rm.distance)
+    np.testing.assert_allclose(gref.region_distances(pts, poses), rm.distance)
     # The reported primitive, pose and closest point are consistent.
     for e in range(8):
         for g in range(3):
@@ -486,22 +487,22 @@ def test_region_min_reports_honest_cases():
     pose = UPRIGHT.copy()
     # In front of the chest (plane), beside the upper arm (segment), beyond the hand (point).
     chest = pose[sk.TORSO] + np.array([0.3, 0.0, 0.12])
-    rm = geo.skeleton_distances(chest, pose).region_min()
+    rm = gref.skeleton_distances(chest, pose).region_min()
     torso = sk.REGIONS.index("torso")
     assert rm.case[0, torso] == geo.PLANE and rm.primitive[0, torso] == geo.TRIANGLE_INDEX
     assert rm.signed_distance[0, torso] == pytest.approx(rm.distance[0, torso])
     assert rm.normal[0, torso, 0] > 0.99
     arm_mid = 0.5 * (pose[sk.L_SHOULDER] + pose[sk.L_ELBOW]) + np.array([0.0, 0.2, 0.0])
-    rm = geo.skeleton_distances(arm_mid, pose).region_min()
+    rm = gref.skeleton_distances(arm_mid, pose).region_min()
     arms = sk.REGIONS.index("arms")
     assert rm.case[0, arms] == geo.SEGMENT
     assert geo.EDGES[rm.edge[0, arms]] == (sk.L_SHOULDER, sk.L_ELBOW)
     assert np.isnan(rm.signed_distance[0, arms])
     beyond_hand = pose[sk.R_HAND] + 0.3 * (pose[sk.R_HAND] - pose[sk.R_ELBOW])
-    rm = geo.skeleton_distances(beyond_hand, pose).region_min()
+    rm = gref.skeleton_distances(beyond_hand, pose).region_min()
     assert rm.case[0, arms] == geo.POINT and rm.joint[0, arms] == sk.R_HAND
     # A segment whose closest point is its endpoint reports the point case too.
-    sd = geo.skeleton_distances(beyond_hand, pose)
+    sd = gref.skeleton_distances(beyond_hand, pose)
     forearm = sk.N_JOINTS + sk.SEGMENT_NAMES.index("right_forearm")
     assert sd.case[0, 0, forearm] == geo.POINT and sd.joint[0, 0, forearm] == sk.R_HAND
 
@@ -512,7 +513,7 @@ def test_d_safe_aware_argmin_picks_smallest_margin():
     pts = rng.normal(size=(5, 3)) * 0.3 + UPRIGHT[sk.TORSO] + np.array([0.4, 0.0, 0.0])
     d_safe = rng.uniform(0.0, 0.3, size=(6, 9))
     region_safe = np.array([0.05, 0.15, 0.25])
-    sd = geo.skeleton_distances(pts, poses)
+    sd = gref.skeleton_distances(pts, poses)
     rm = sd.region_min(d_safe=d_safe, d_safe_region=region_safe)
     # Brute force: safe distance interpolated with the closest point's weights.
     ds_joint = d_safe[:, np.maximum(geo.PRIMITIVE_JOINTS, 0)]  # (P, 17, 3)
@@ -538,7 +539,7 @@ def test_d_safe_changes_the_critical_pose_and_interpolates():
     p = UPRIGHT[sk.HEAD] + np.array([0.5, 0.0, 0.0])
     poses = np.stack([near, far])
     head = sk.REGIONS.index("head")
-    sd = geo.skeleton_distances(p, poses)
+    sd = gref.skeleton_distances(p, poses)
     assert sd.region_min().pose[0, head] == 1  # geometrically closest
     d_safe = np.zeros((2, 9))
     d_safe[0, sk.HEAD] = 0.2  # an uncertain head in pose 0 is more critical
@@ -548,23 +549,23 @@ def test_d_safe_changes_the_critical_pose_and_interpolates():
     seg_pose = UPRIGHT.copy()
     a, b = seg_pose[sk.L_SHOULDER], seg_pose[sk.L_ELBOW]
     q = a + 0.25 * (b - a) + np.array([0.0, 0.3, 0.0])
-    sd = geo.skeleton_distances(q, seg_pose)
+    sd = gref.skeleton_distances(q, seg_pose)
     k = sk.N_JOINTS + sk.SEGMENT_NAMES.index("left_upper_arm")
     t = sd.weights[0, 0, k, 1]
     ds = np.zeros(9)
     ds[sk.L_SHOULDER], ds[sk.L_ELBOW] = 0.1, 0.3
-    full = geo._safe_distances(sd, ds, None)
+    full = gref._safe_distances(sd, ds, None)
     assert full is not None
     assert 0.0 < t < 1.0
     assert full[0, 0, k] == pytest.approx((1 - t) * 0.1 + t * 0.3)
     # Inside the torso triangle it is the barycentric combination.
     a, b, c = (seg_pose[j] for j in sk.TORSO_TRIANGLE)
     front = (0.5 * a + 0.3 * b + 0.2 * c) + np.array([0.25, 0.0, 0.0])
-    tri = geo.point_triangle(front, a, b, c)
+    tri = gref.point_triangle(front, a, b, c)
     assert tri.case == geo.PLANE
     ds = np.zeros(9)
     ds[list(sk.TORSO_TRIANGLE)] = [0.1, 0.2, 0.4]
-    full = geo._safe_distances(geo.skeleton_distances(front, seg_pose), ds, None)
+    full = gref._safe_distances(gref.skeleton_distances(front, seg_pose), ds, None)
     assert full is not None
     assert full[0, 0, geo.TRIANGLE_INDEX] == pytest.approx(float(tri.weights @ [0.1, 0.2, 0.4]))
     np.testing.assert_allclose(tri.weights, [0.5, 0.3, 0.2], atol=1e-12)
@@ -575,7 +576,7 @@ def test_invalid_joints_are_excluded_and_flagged():
     p = pose[sk.L_HAND] + np.array([0.02, 0.0, 0.0])  # right next to the left hand
     valid = np.ones(9, bool)
     valid[sk.L_HAND] = False
-    sd = geo.skeleton_distances(p, pose, valid)
+    sd = gref.skeleton_distances(p, pose, valid)
     hand, forearm = sk.L_HAND, sk.N_JOINTS + sk.SEGMENT_NAMES.index("left_forearm")
     assert np.isnan(sd.distance[0, 0, [hand, forearm]]).all()
     assert (sd.case[0, 0, [hand, forearm]] == geo.MISSING).all()
@@ -590,12 +591,12 @@ def test_invalid_joints_are_excluded_and_flagged():
     nan_pose = pose.copy()
     nan_pose[sk.L_HAND] = np.nan
     np.testing.assert_array_equal(
-        np.isnan(geo.skeleton_distances(p, nan_pose).distance), np.isnan(sd.distance)
+        np.isnan(gref.skeleton_distances(p, nan_pose).distance), np.isnan(sd.distance)
     )
     # A whole region lost: NaN distance and the flag, never "far away".
     lost = np.ones(9, bool)
     lost[[sk.HEAD]] = False
-    sd = geo.skeleton_distances(p, pose, lost)
+    sd = gref.skeleton_distances(p, pose, lost)
     head = sk.REGIONS.index("head")
     rm = sd.region_min(d_safe_region=[0.1, 0.2, 0.3])
     assert rm.missing[head] and sd.missing_regions[head]
@@ -603,53 +604,53 @@ def test_invalid_joints_are_excluded_and_flagged():
     assert (
         rm.primitive[0, head] == -1 and rm.pose[0, head] == -1 and rm.case[0, head] == geo.MISSING
     )
-    assert np.isnan(geo.region_distances(p, pose, lost)[0, head])
+    assert np.isnan(gref.region_distances(p, pose, lost)[0, head])
     assert np.isfinite(rm.distance[0, [0, 1]]).all()
     # Lost in the current pose but present in a predicted one: that one is used.
     poses = np.stack([pose, pose + np.array([0.0, 0.0, 0.01])])
     valid2 = np.ones((2, 9), bool)
     valid2[0, sk.HEAD] = False
-    sd = geo.skeleton_distances(p, poses, valid2)
+    sd = gref.skeleton_distances(p, poses, valid2)
     assert sd.region_missing[0, head] and not sd.missing_regions[head]
     assert sd.region_min().pose[0, head] == 1
     # Nothing valid at all.
-    none = geo.skeleton_distances(p, pose, np.zeros(9, bool))
+    none = gref.skeleton_distances(p, pose, np.zeros(9, bool))
     assert none.missing_regions.all() and none.overall_min().missing
     assert np.isnan(none.overall_min().distance).all()
 
 
 def test_d_safe_must_be_finite_at_valid_joints():
-    sd = geo.skeleton_distances([1.0, 0.0, 1.0], UPRIGHT)
+    sd = gref.skeleton_distances([1.0, 0.0, 1.0], UPRIGHT)
     bad = np.zeros(9)
     bad[3] = np.nan
     with pytest.raises(ValueError, match="finite"):
         sd.region_min(d_safe=bad)
     valid = np.ones(9, bool)
     valid[3] = False
-    sd = geo.skeleton_distances([1.0, 0.0, 1.0], UPRIGHT, valid)
+    sd = gref.skeleton_distances([1.0, 0.0, 1.0], UPRIGHT, valid)
     assert np.isfinite(sd.region_min(d_safe=bad).margin).all()  # NaN at an invalid joint is fine
 
 
 def test_skeleton_input_errors():
     with pytest.raises(ValueError, match="finite"):
-        geo.skeleton_distances([np.nan, 0.0, 0.0], UPRIGHT)
+        gref.skeleton_distances([np.nan, 0.0, 0.0], UPRIGHT)
     with pytest.raises(ValueError, match="points"):
-        geo.skeleton_distances(np.zeros((2, 2)), UPRIGHT)
+        gref.skeleton_distances(np.zeros((2, 2)), UPRIGHT)
     with pytest.raises(ValueError, match="poses"):
-        geo.skeleton_distances(np.zeros(3), np.zeros((8, 3)))
+        gref.skeleton_distances(np.zeros(3), np.zeros((8, 3)))
     with pytest.raises(ValueError, match="boolean"):
-        geo.skeleton_distances(np.zeros(3), UPRIGHT, np.ones(9))
+        gref.skeleton_distances(np.zeros(3), UPRIGHT, np.ones(9))
     with pytest.raises(ValueError, match="shape"):
-        geo.skeleton_distances(np.zeros(3), UPRIGHT, np.ones(8, bool))
+        gref.skeleton_distances(np.zeros(3), UPRIGHT, np.ones(8, bool))
     with pytest.raises(ValueError, match="d_safe_region"):
-        geo.skeleton_distances(np.zeros(3), UPRIGHT).region_min(d_safe_region=[0.1, 0.2])
+        gref.skeleton_distances(np.zeros(3), UPRIGHT).region_min(d_safe_region=[0.1, 0.2])
 
 
 def test_single_queries_return_arrays():
     results = (
-        geo.point_point([1.0, 2.0, 3.0], [0.0, 0.0, 0.0]),
-        geo.point_segment([1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
-        geo.point_triangle([1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+        gref.point_point([1.0, 2.0, 3.0], [0.0, 0.0, 0.0]),
+        gref.point_segment([1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        gref.point_triangle([1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
     )
     for res in results:
         for name, value in vars(res).items():

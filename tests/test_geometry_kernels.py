@@ -6,7 +6,9 @@ import copy
 
 import numpy as np
 
-from hri_gym.geometry import _TORSO_REGION, SkeletonObstacle, _slots_reference
+from hri_gym.geometry import SkeletonObstacle
+from hri_gym.geometry.kernels import _slots_reference
+from hri_gym.geometry.primitives import _TORSO_REGION
 
 
 def _inputs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

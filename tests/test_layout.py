@@ -9,8 +9,6 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Modules allowed over the bar until issue 17's phase 2 splits them.
-OVERSIZE = {"hri_gym/geometry.py"}
 
 
 def test_no_module_of_the_package_is_over_600_lines() -> None:
@@ -18,7 +16,7 @@ def test_no_module_of_the_package_is_over_600_lines() -> None:
     for path in sorted((ROOT / "hri_gym").rglob("*.py")):
         name = path.relative_to(ROOT).as_posix()
         n = len(path.read_text(encoding="utf-8").splitlines())
-        if n > 600 and name not in OVERSIZE:
+        if n > 600:
             big[name] = n
     assert not big, big
 

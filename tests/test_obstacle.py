@@ -1,12 +1,13 @@
 """SkeletonObstacle (the control loop's and the metrics' obstacle) against the reference geometry.
 
-The reference is the primitive-level code of :mod:`hri_gym.geometry` (``point_point``,
+The reference is the primitive-level code of ``tests/geometry_reference.py`` (``point_point``,
 ``point_segment``, ``point_triangle``, ``skeleton_distances``, ``region_min``); the obstacle is
 the numba kernel that treats every region as bounded segments plus the torso triangle's interior.
 """
 
 from functools import cache
 
+import geometry_reference as gref
 import numpy as np
 import pytest
 from people import STANDING
@@ -55,18 +56,18 @@ def brute_margin(points, poses, valid, ds_joint, ds_region):
         for r, name in enumerate(sk.REGIONS):
             base = ds_region[r]
             for j in sk.REGION_POINTS[name]:
-                res = geo.point_point(p[:, 0], x[j])
+                res = gref.point_point(p[:, 0], x[j])
                 take(r, res.distance, base + ds[j], ok[j])
             edges = [sk.SEGMENTS[s] for s in sk.REGION_SEGMENTS[name]]
             tri_ok = bool(ok[list(sk.TORSO_TRIANGLE)].all())
             for ja, jb in edges:
-                res = geo.point_segment(p[:, 0], x[ja], x[jb])
+                res = gref.point_segment(p[:, 0], x[ja], x[jb])
                 take(r, res.distance, base + ds[ja] + res.t * (ds[jb] - ds[ja]), ok[ja] and ok[jb])
             if sk.REGION_HAS_TRIANGLE[name] and tri_ok:
                 for ja, jb in geo.TRIANGLE_EDGES:
-                    res = geo.point_segment(p[:, 0], x[ja], x[jb])
+                    res = gref.point_segment(p[:, 0], x[ja], x[jb])
                     take(r, res.distance, base + ds[ja] + res.t * (ds[jb] - ds[ja]), True)
-                tri = geo.point_triangle(p[:, 0], *(x[j] for j in sk.TORSO_TRIANGLE))
+                tri = gref.point_triangle(p[:, 0], *(x[j] for j in sk.TORSO_TRIANGLE))
                 inside = tri.case == geo.PLANE
                 safe = base + tri.weights @ ds[list(sk.TORSO_TRIANGLE)]
                 take(r, np.where(inside, tri.distance, np.inf), safe, True)
@@ -89,9 +90,9 @@ def test_uniform_safe_distance_matches_reference():
         ds_region = rng.uniform(0.0, 0.3, 3)
         obs = geo.SkeletonObstacle(poses, valid, d_safe_region=ds_region)
         crit = obs.query(points)
-        ref_d = geo.region_distances(points, poses, valid)
-        sd = geo.skeleton_distances(points, poses, valid)
-        ref = geo.region_min(sd, d_safe_region=ds_region)
+        ref_d = gref.region_distances(points, poses, valid)
+        sd = gref.skeleton_distances(points, poses, valid)
+        ref = gref.region_min(sd, d_safe_region=ds_region)
         assert_same_nan(crit.distance, ref_d, 1e-12)
         assert_same_nan(crit.distance, ref.distance, 1e-12)
         assert_same_nan(crit.margin, ref.margin, 1e-12)
@@ -110,7 +111,7 @@ def test_lost_triangle_vertex_drops_its_edges():
     valid[sk.L_SHOULDER] = False
     p = np.array([[-0.05, 0.10, 1.275]])  # beside the right shoulder -> torso edge
     obs = geo.SkeletonObstacle(STANDING, valid).region_distances(p)
-    ref = geo.region_distances(p, STANDING, valid)
+    ref = gref.region_distances(p, STANDING, valid)
     np.testing.assert_allclose(obs, ref, rtol=0, atol=1e-12)
     assert obs[0, TORSO_R] > 0.13  # the edge (0.112 m away) would be closer
 
@@ -122,7 +123,7 @@ def test_per_joint_safe_distance_is_at_least_as_conservative():
         ds_region = rng.uniform(0.0, 0.3, 3)
         ds_joint = rng.uniform(0.0, 0.25, valid.shape)
         crit = geo.SkeletonObstacle(poses, valid, ds_region, ds_joint).query(points)
-        ref = geo.region_min(geo.skeleton_distances(points, poses, valid), ds_joint, ds_region)
+        ref = gref.region_min(gref.skeleton_distances(points, poses, valid), ds_joint, ds_region)
         # Exactly the obstacle's own definition, from the reference primitives.
         assert_same_nan(crit.margin, brute_margin(points, poses, valid, ds_joint, ds_region), 1e-12)
         np.testing.assert_array_equal(np.isnan(crit.margin), np.isnan(ref.margin))
@@ -190,7 +191,7 @@ def test_closest_lies_on_the_person_and_direction_points_to_the_robot():
             assert abs(np.linalg.norm(points[e] - c) - d) <= 1e-12
             np.testing.assert_allclose(u, (points[e] - c) / d, rtol=0, atol=1e-12)
             k = crit.pose[e, r]
-            on = geo.region_distances(c, poses[k], valid[k])[0, r]
+            on = gref.region_distances(c, poses[k], valid[k])[0, r]
             assert on <= 1e-9, (seed, e, r, on)
             if crit.case[e, r] == geo.PLANE:
                 normal = np.cross(*(poses[k, j] - poses[k, sk.TORSO_TRIANGLE[0]] for j in sk.TORSO_TRIANGLE[1:]))
@@ -222,7 +223,7 @@ def test_velocity_of_the_closest_place_follows_its_weights():
         poses, valid, points, rng = random_case(seed, lost=0.1)
         vel = rng.normal(size=poses.shape)
         crit = geo.SkeletonObstacle(poses, valid, velocities=vel).query(points)
-        ref = geo.region_min(geo.skeleton_distances(points, poses, valid))
+        ref = gref.region_min(gref.skeleton_distances(points, poses, valid))
         ok = ~ref.missing
         joints = np.where(ref.joints < 0, 0, ref.joints)[:, ok]
         w = np.nan_to_num(ref.weights[:, ok])
@@ -254,14 +255,14 @@ def test_missing_region(lost, region):
         assert np.isfinite(np.delete(getattr(crit, name), region, axis=1)).all(), name
     assert (crit.case[:, region] == geo.MISSING).all()
     assert (crit.pose[:, region] == -1).all()
-    np.testing.assert_array_equal(crit.missing, geo.skeleton_distances(points, poses, valid).missing_regions)
+    np.testing.assert_array_equal(crit.missing, gref.skeleton_distances(points, poses, valid).missing_regions)
     # Lost in all poses but one: not missing, and the answer comes from that pose.
     if poses.shape[0] > 1:
         valid[-1] = True
         crit = geo.SkeletonObstacle(poses, valid).query(points)
         assert not crit.missing.any()
         assert (crit.pose[:, region] == poses.shape[0] - 1).all()
-        ref = geo.region_distances(points, poses[-1])[:, region]
+        ref = gref.region_distances(points, poses[-1])[:, region]
         np.testing.assert_allclose(crit.distance[:, region], ref, rtol=0, atol=1e-12)
 
 
