@@ -18,7 +18,7 @@ import numpy as np
 from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.humans.scripted import ScriptedHuman
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety import FilterConfig, VFIFilter
+from hri_gym.safety import FilterConfig, VFIController
 from hri_gym.safety.tick import ControlTick
 
 
@@ -32,7 +32,7 @@ def run(
         d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2, entities=entities, jacobians=jacobians
     )
     predictor = ConstantVelocityPredictor(horizon=horizon, sigma_rate=0.1) if horizon else None
-    filt = VFIFilter(robot, config, predictor, dt=0.001)
+    filt = VFIController(robot, config, predictor, dt=0.001)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
     tick = ControlTick(0.001)
     q = np.array(robot.q_home)

@@ -3,7 +3,7 @@
 Run: ``python benchmarks/bench_filter_dqrobotics.py [--ticks 2000]`` (needs the optional
 ``dqrobotics`` package: ``pip install --pre dqrobotics``).
 
-Issue 3: side by side in one run, the same QP built (a) by :meth:`VFIFilter.build_problem`
+Issue 3: side by side in one run, the same QP built (a) by :meth:`VFIController.build_problem`
 (Pinocchio kinematics, rows from :class:`~hri_gym.geometry.CriticalPoints`) and (b) from
 ``dqrobotics``: the robot's pose and translation Jacobian from
 ``FrankaEmikaPandaRobot.kinematics()`` and each row's distance and distance Jacobian from
@@ -102,7 +102,7 @@ from hri_gym.safety import (
     FloorConstraint,
     JointBounds,
     QPSolver,
-    VFIFilter,
+    VFIController,
     stop_command,
 )
 
@@ -124,7 +124,7 @@ REGION_EDGES: tuple[tuple[tuple[int, int], ...], ...] = tuple(
 class PersonModel:
     """The person as the filter sees it: the pose history, the prediction, the obstacle.
 
-    The same steps as ``VFIFilter`` on a new camera frame (all joints valid in this scenario):
+    The same steps as ``VFIController`` on a new camera frame (all joints valid in this scenario):
     push the frame, predict, stack the current and predicted poses with the safe-distance
     extra ``K_sigma * sigma`` (0 for the current pose). Keeps the poses, which the DQ side
     needs to build lines and planes.
@@ -164,9 +164,9 @@ class PersonModel:
 
 
 class DQProblemBuilder:
-    """The tick's QP of ``VFIFilter.build_problem``, with DQ Robotics' kinematics and rows."""
+    """The tick's QP of ``VFIController.build_problem``, with DQ Robotics' kinematics and rows."""
 
-    def __init__(self, filt: VFIFilter) -> None:
+    def __init__(self, filt: VFIController) -> None:
         from dqrobotics import DQ, E_, cross, dot, k_, normalize, translation, vec3
         from dqrobotics.robot_modeling import DQ_Kinematics
         from dqrobotics.robots import FrankaEmikaPandaRobot
@@ -288,7 +288,7 @@ class DQProblemBuilder:
         else:
             w_cost = (j_t.T @ j_t + lam * self.eye) if v_nominal is not None else self.eye
             c = -2.0 * (w_cost @ qd_nominal)
-        if self.cfg.on_infeasible == "stop":  # as VFIFilter: rows cut to what the box reaches
+        if self.cfg.on_infeasible == "stop":  # as VFIController: rows cut to what the box reaches
             reachable = np.minimum(g * full.lower, g * full.upper).sum(axis=1)
             limited = h < reachable
             self.limited = bool(limited.any())
@@ -359,7 +359,7 @@ def run_case(
         jacobians=3, objective=objective,
     )
     dt = 0.001
-    filt = VFIFilter(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=dt)
+    filt = VFIController(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=dt)
     region_ds = np.array([config.d_safe[r] for r in REGIONS])
     person = PersonModel(region_ds, config.k_sigma)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)

@@ -13,7 +13,7 @@ end-effector as the robot entity. Rows:
 - the geometry query (one robot point against the current + 50 predicted poses);
 - the QP solve per backend on the problems of a closed-loop filter run, and the largest
   difference between the backends' answers;
-- the filter tick (:class:`~hri_gym.safety.VFIFilter` alone, closed loop, ``bench_filter.py``)
+- the filter tick (:class:`~hri_gym.safety.VFIController` alone, closed loop, ``bench_filter.py``)
   and, side by side, our tick and DQ Robotics' build of the same problem
   (``bench_filter_dqrobotics.py``; needs ``dqrobotics``), with the largest answer difference;
 - the predictor update (one core);
@@ -181,12 +181,12 @@ def filter_problems(ticks: int) -> list[Any]:
     from hri_gym.humans.prediction import ConstantVelocityPredictor
     from hri_gym.humans.scripted import ScriptedHuman
     from hri_gym.robot.model import RobotModel
-    from hri_gym.safety import FilterConfig, VFIFilter
+    from hri_gym.safety import FilterConfig, VFIController
     from hri_gym.safety.tick import ControlTick
 
     robot = RobotModel.panda()
     config = FilterConfig(d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2)
-    filt = VFIFilter(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=0.001)
+    filt = VFIController(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=0.001)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
     tick = ControlTick(0.001)
     q, qd = np.array(robot.q_home), np.zeros(7)
@@ -413,7 +413,7 @@ def table(r: dict[str, Any]) -> list[str]:
         rows.append((f"QP solve, {backend}{default} ({r['qp_problems']} problems)", f"{r[key]:.1f} us", "", "", ""))
     rows.append(("QP backends: largest answer difference", f"{r['qp_backends_max_diff']:.1e} rad/s",
                  f"{r['qp_backends_unequal_reports']} unequal reports", "", ""))
-    rows.append(("filter tick (VFIFilter alone, closed loop)", f"{r['filter_tick_us']:.1f} us", "", "",
+    rows.append(("filter tick (VFIController alone, closed loop)", f"{r['filter_tick_us']:.1f} us", "", "",
                  f"stopped {r['filter_tick_stopped']:.1%}"))
     if "dqrobotics_tick_us" in r:
         rows.append(("our tick, same problem as DQ Robotics", f"{r['filter_tick_ours_vs_dq_us']:.1f} us", "", "", ""))

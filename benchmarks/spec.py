@@ -41,7 +41,7 @@ from typing import Any
 
 from hri_gym.constants import REGIONS
 from hri_gym.humans.prediction.registry import PREDICTORS
-from hri_gym.safety.filter import ON_INFEASIBLE
+from hri_gym.safety.vfi import ON_INFEASIBLE
 from hri_gym.validation import did_you_mean
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"

@@ -11,7 +11,7 @@ from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.humans.scripted import ScriptedHuman
 from hri_gym.humans.skeleton import REGIONS, TORSO_TRIANGLE, HumanPose
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety import FilterConfig, QPSolver, VFIFilter
+from hri_gym.safety import FilterConfig, QPSolver, VFIController
 
 
 @pytest.mark.parametrize(("name", "entities", "objective", "cartesian"), bench.CASES)
@@ -31,7 +31,7 @@ def test_plane_row_matches():
     """A chest straight in front of the hand: the torso row is DQ's point-to-plane row."""
     robot = RobotModel.panda()
     config = FilterConfig(k_sigma=0.2, entities=("ee", "joint6", "joint5"))
-    filt = VFIFilter(robot, config, ConstantVelocityPredictor(sigma_rate=0.1))
+    filt = VFIController(robot, config, ConstantVelocityPredictor(sigma_rate=0.1))
     q = np.array(robot.q_home)
     p = robot.frame_position("ee", q)
     positions = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8).observe(5.0).positions

@@ -12,7 +12,7 @@ from people import STANDING
 from baselines import PotentialFieldController, SeparationMonitoringController
 from hri_gym.humans.skeleton import HEAD, N_JOINTS, HumanPose
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety import FilterConfig, GuardedController, VFIFilter, reasons, stop_command
+from hri_gym.safety import FilterConfig, GuardedController, VFIController, reasons, stop_command
 from hri_gym.safety.tick import ControlTick
 
 ROBOT = RobotModel.panda()
@@ -23,7 +23,7 @@ D_SAFE = {"arms": 0.0, "torso": 0.0, "head": 0.6}
 MOVING = np.array([0.3, -0.2, 0.05, 0.4, -0.005, 0.6, -0.01])
 
 CONTROLLERS: dict[str, Callable[[], GuardedController]] = {
-    "vfi": lambda: VFIFilter(ROBOT, FilterConfig(d_safe=D_SAFE), dt=DT),
+    "vfi": lambda: VFIController(ROBOT, FilterConfig(d_safe=D_SAFE), dt=DT),
     "potential_field": lambda: PotentialFieldController(ROBOT, D_SAFE, dt=DT),
     "separation_monitoring": lambda: SeparationMonitoringController(ROBOT, D_SAFE, dt=DT),
 }

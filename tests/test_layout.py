@@ -49,10 +49,26 @@ def test_the_phase_2_files_agree_with_the_constants_module() -> None:
     from hri_gym.envs import base
     from hri_gym.humans import skeleton
     from hri_gym.safety import tick
-    from hri_gym.safety.filter import FilterConfig
+    from hri_gym.safety.vfi import FilterConfig
 
     assert base.N_ARM == tick.N_ARM == constants.N_ARM
     assert dict(base.HRIEnv.default_d_safe) == dict(constants.DEFAULT_D_SAFE)
     assert dict(FilterConfig().d_safe) == dict(constants.DEFAULT_D_SAFE)
     assert metrics.DEEP == constants.DEEP
     assert skeleton.REGIONS is constants.REGIONS
+
+
+def test_the_old_names_still_work() -> None:
+    """Renamed in issue 17: the old names are aliases, the old module a deprecated shim."""
+    import importlib
+
+    import pytest
+
+    from hri_gym import safety
+
+    assert safety.VFIFilter is safety.VFIController
+    sys.modules.pop("hri_gym.safety.filter", None)
+    with pytest.warns(DeprecationWarning, match="hri_gym.safety.vfi"):
+        old = importlib.import_module("hri_gym.safety.filter")
+    assert old.VFIFilter is old.VFIController is safety.VFIController
+    assert old.FilterConfig is safety.FilterConfig

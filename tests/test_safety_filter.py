@@ -1,4 +1,4 @@
-"""Behaviour of the VFI safety filter at the unit level (`VFIFilter` with hand-built ticks).
+"""Behaviour of the VFI safety filter at the unit level (`VFIController` with hand-built ticks).
 
 In the style of mink/pink: each test states one thing the filter must do, builds the smallest
 situation that shows it (a `ControlTick` at a known configuration, a `HumanPose` placed
@@ -27,7 +27,7 @@ from hri_gym.safety import (
     FilterConfig,
     FilterProblem,
     QPSolver,
-    VFIFilter,
+    VFIController,
     reasons,
     stop_command,
 )
@@ -97,8 +97,8 @@ def make_tick(
     return tick
 
 
-def make_filter(predictor=None, dt: float = DT, **config) -> VFIFilter:
-    return VFIFilter(ROBOT, FilterConfig(**config), predictor, dt=dt)
+def make_filter(predictor=None, dt: float = DT, **config) -> VFIController:
+    return VFIController(ROBOT, FilterConfig(**config), predictor, dt=dt)
 
 
 def resolve(v: np.ndarray, q: np.ndarray = Q0) -> np.ndarray:
@@ -118,7 +118,7 @@ def squared_distance_rate(q, qd, positions, region: int = 2, entity: str = "ee",
     return (up - down) / (2 * eps)
 
 
-def settle(filt: VFIFilter, tick: ControlTick, max_ticks: int = 3000) -> np.ndarray:
+def settle(filt: VFIController, tick: ControlTick, max_ticks: int = 3000) -> np.ndarray:
     """Feed the command back as ``qd_previous`` at a fixed ``q`` until it stops changing."""
     for _ in range(max_ticks):
         qd = filt(tick)
@@ -135,7 +135,7 @@ def assert_within_limits(qd: np.ndarray, qd_previous: np.ndarray, dt: float = DT
     assert (np.abs(qd - qd_previous) <= LIM.qdd_max * dt + TOL).all(), "acceleration limit"
 
 
-def assert_stop(filt: VFIFilter, tick: ControlTick, qd: np.ndarray, reason: str) -> None:
+def assert_stop(filt: VFIController, tick: ControlTick, qd: np.ndarray, reason: str) -> None:
     """The stop command: the reason, the limits, and the hardest allowed deceleration."""
     report = filt.report
     assert report.stopped, f"expected a stop ({reason}); got {filt.report.summary()}"
@@ -746,7 +746,7 @@ def test_one_and_three_jacobians_agree_with_one_region(eta_d) -> None:
     np.testing.assert_allclose(commands[0], commands[1], atol=1e-6)
 
 
-def _simulate(filt: VFIFilter, frames: np.ndarray, seconds: float, nominal=None, q0=Q0, dt: float = 0.002):
+def _simulate(filt: VFIController, frames: np.ndarray, seconds: float, nominal=None, q0=Q0, dt: float = 0.002):
     """Kinematic closed loop: ``q += qd dt``, a 30 Hz camera on ``frames`` (the last held)."""
     q, prev = np.array(q0, float), np.zeros(7)
     margins, commands = [], []

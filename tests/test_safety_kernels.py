@@ -8,9 +8,9 @@ import pytest
 from hri_gym.geometry import SkeletonObstacle
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import HumanDistanceConstraint
-from hri_gym.safety.filter import FilterConfig, VFIFilter
 from hri_gym.safety.guard import RANGE_TOLERANCE, _guard_kernel
 from hri_gym.safety.qp import FilterProblem
+from hri_gym.safety.vfi import FilterConfig, VFIController
 
 TOL = 1e-12
 
@@ -45,7 +45,7 @@ def test_rows_and_guard_state_match_reference_on_a_filter_tick() -> None:
     """compute() against compute_reference() (names, scale, pose) and the compiled guard's
     bounds against bounds(), on the filter's states at random configurations."""
     robot = RobotModel.panda()
-    filt = VFIFilter(robot, FilterConfig(entities=("ee", "joint6")))
+    filt = VFIController(robot, FilterConfig(entities=("ee", "joint6")))
     rng = np.random.default_rng(5)
     poses = 0.3 * rng.normal(size=(9, 3)) + np.array([0.9, 0.0, 0.3])
     obstacle = SkeletonObstacle(poses, d_safe_region=(0.4, 0.5, 0.6))
@@ -69,7 +69,7 @@ def test_rows_and_guard_state_match_reference_on_a_filter_tick() -> None:
 
 def test_guard_kernel_reports_the_first_failed_check() -> None:
     robot = RobotModel.panda()
-    filt = VFIFilter(robot)
+    filt = VFIController(robot)
     q, prev, nominal = np.array(robot.q_home), np.zeros(7), np.zeros(7)
     args = (filt._qd_max, filt._qdd_step, filt._q_min, filt._q_max, 1.0, RANGE_TOLERANCE, np.empty((4, 7)))
     bad_q = q.copy()

@@ -20,7 +20,7 @@ from hri_gym.safety import (
     FilterProblem,
     QPSolver,
     Relaxation,
-    VFIFilter,
+    VFIController,
     stop_command,
 )
 from hri_gym.safety.tick import ControlTick
@@ -53,7 +53,7 @@ def boxed_in_tick(offset=(0.0, 0.0, 0.0), previous=None) -> ControlTick:
     return make_tick(head_at(centre + np.asarray(offset)), previous=previous)
 
 
-def distances_after(filt: VFIFilter, qd: np.ndarray, obstacle: SkeletonObstacle) -> np.ndarray:
+def distances_after(filt: VFIController, qd: np.ndarray, obstacle: SkeletonObstacle) -> np.ndarray:
     """``(E, 3)`` margins to the person after one tick at ``qd`` (exact geometry)."""
     q = Q0 + qd * DT
     points = np.stack([ROBOT.frame_position(e, q) for e in filt.entities])
@@ -126,7 +126,7 @@ def test_a_feasible_problem_relaxes_to_its_own_solution() -> None:
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_boxed_in_relaxes_within_the_limits_and_names_the_conflict(backend) -> None:
-    filt = VFIFilter(ROBOT, FilterConfig(d_safe=HEAD_ONLY, entities=BOXED, solver=backend), dt=DT)
+    filt = VFIController(ROBOT, FilterConfig(d_safe=HEAD_ONLY, entities=BOXED, solver=backend), dt=DT)
     tick = boxed_in_tick()
     qd = filt(tick)
     report = filt.report
@@ -140,7 +140,7 @@ def test_boxed_in_relaxes_within_the_limits_and_names_the_conflict(backend) -> N
 
 @pytest.mark.parametrize("mode", ["relax", "stop"])
 def test_on_infeasible_chooses_between_relaxing_and_stopping(mode) -> None:
-    filt = VFIFilter(ROBOT, FilterConfig(d_safe=HEAD_ONLY, entities=BOXED, on_infeasible=mode), dt=DT)
+    filt = VFIController(ROBOT, FilterConfig(d_safe=HEAD_ONLY, entities=BOXED, on_infeasible=mode), dt=DT)
     prev = np.full(7, 0.1)
     qd = filt(boxed_in_tick(previous=prev))
     if mode == "stop":
@@ -158,7 +158,7 @@ def test_on_infeasible_chooses_between_relaxing_and_stopping(mode) -> None:
     backend=st.sampled_from(BACKENDS),
 )
 def test_relaxed_command_never_nearer_than_the_stop_after_one_tick(offset, previous, backend) -> None:
-    filt = VFIFilter(ROBOT, FilterConfig(d_safe=HEAD_ONLY, entities=BOXED, solver=backend), dt=DT)
+    filt = VFIController(ROBOT, FilterConfig(d_safe=HEAD_ONLY, entities=BOXED, solver=backend), dt=DT)
     tick = boxed_in_tick(offset, previous)
     qd = filt(tick)
     assume(filt.report.relaxed)  # an offset that leaves a way out has nothing to compare
@@ -187,7 +187,7 @@ def test_piqp_and_daqp_agree_on_the_filters_problems() -> None:
     solved = 0
     for seed in range(20):
         rng = np.random.default_rng(seed)
-        filt = VFIFilter(ROBOT, FilterConfig(entities=("ee", "joint6")), dt=DT)
+        filt = VFIController(ROBOT, FilterConfig(entities=("ee", "joint6")), dt=DT)
         q = Q0 + rng.uniform(-0.3, 0.3, 7)
         ee = ROBOT.frame_position("ee", q)
         direction = rng.normal(size=3)

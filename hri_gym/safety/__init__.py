@@ -10,12 +10,12 @@ from hri_gym.safety.constraints import (
     JointVelocityLimit,
     Rows,
 )
-from hri_gym.safety.filter import ON_INFEASIBLE, FilterConfig, VFIFilter
 from hri_gym.safety.guard import GuardedController, TickState
 from hri_gym.safety.person import PersonTracker
 from hri_gym.safety.qp import BACKENDS, FilterProblem, QPSolution, QPSolver, stop_command
 from hri_gym.safety.relax import Relaxation, RelaxedSolution
 from hri_gym.safety.tick import ActionFilter, ControlTick, TickController, TickReport
+from hri_gym.safety.vfi import ON_INFEASIBLE, FilterConfig, VFIController, VFIFilter
 from hri_gym.safety.wrapper import ActionFilterWrapper, SafetyFilter
 
 __all__ = [
@@ -43,6 +43,7 @@ __all__ = [
     "TickController",
     "TickReport",
     "TickState",
+    "VFIController",
     "VFIFilter",
     "stop_command",
 ]

@@ -32,7 +32,7 @@ ROBOT_OUT_OF_LIMITS = "robot_out_of_limits"
 NOMINAL_NOT_FINITE = "nominal_not_finite"
 FILTER_ERROR = "filter_error"
 
-# -- the QP (hri_gym.safety.filter) -----------------------------------------------------------
+# -- the QP (hri_gym.safety.vfi) --------------------------------------------------------------
 QP_INFEASIBLE = "qp_infeasible"
 SOLVER_TIMEOUT = "solver_timeout"
 SOLVER_FAILED = "solver_failed"

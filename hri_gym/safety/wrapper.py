@@ -11,9 +11,9 @@ import numpy as np
 
 from hri_gym.humans.prediction import Predictor
 from hri_gym.humans.skeleton import REGIONS
-from hri_gym.safety.filter import FilterConfig, VFIFilter
 from hri_gym.safety.reasons import reason_code
 from hri_gym.safety.tick import ControlTick, TickController
+from hri_gym.safety.vfi import FilterConfig, VFIController
 
 
 class ActionFilterWrapper(gym.Wrapper):
@@ -154,7 +154,7 @@ class SafetyFilter(ActionFilterWrapper):
             use_zeta=use_zeta,
             **options,
         )
-        self.filter = VFIFilter(base.robot, config, predictor, dt=base.control_dt)
+        self.filter = VFIController(base.robot, config, predictor, dt=base.control_dt)
         super().__init__(env, self.filter)
 
     @property
