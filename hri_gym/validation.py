@@ -1,4 +1,4 @@
-"""Small argument checks shared across the package: positive numbers, sort keys and "did you mean" hints.
+"""Small argument checks shared across the package: positive numbers, finite vectors, sort keys and "did you mean" hints.
 
 Each raises ``ValueError`` with a message naming the argument and what it got.
 """
@@ -11,7 +11,10 @@ import re
 from collections.abc import Iterable
 from typing import Any
 
-__all__ = ["did_you_mean", "natural_key", "positive"]
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["did_you_mean", "finite_vector", "natural_key", "positive"]
 
 
 def positive(value: Any, name: str, unit: str = "") -> float:
@@ -39,3 +42,13 @@ def did_you_mean(name: str, options: Iterable[str], *, n: int = 1, cutoff: float
         return ""
     text = f"did you mean {', '.join(repr(c) for c in close)}?"
     return f" ({text})" if parens else f"; {text}"
+
+
+def finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """``value`` as a float array of ``shape`` with only finite entries, or ``ValueError``."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or infinite values: {arr!r}")
+    return arr

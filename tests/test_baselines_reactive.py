@@ -205,7 +205,7 @@ def test_the_monitors_braking_assumption_holds_for_the_simulated_panda(direction
     for _ in range(15):  # up to speed
         env.step(v)
     lim = env.limits
-    env.set_action_filter(
+    env.set_tick_controller(
         lambda t: stop_command(t.qd_previous - lim.qdd_max * t.dt, t.qd_previous + lim.qdd_max * t.dt)
     )
     start = env.ee_position
@@ -275,7 +275,7 @@ def test_every_method_wraps_the_envs_with_the_filters_interface(method) -> None:
         assert set(report) >= {"status", "reason", "ticks", "stopped_ticks", "reasons", "margin", "solve_time_mean", "solve_time_max"}
         assert report["ticks"] == env.unwrapped.n_substeps
         env.close()
-        assert env.unwrapped.action_filter is None
+        assert env.unwrapped.tick_controller is None
 
 
 def test_no_filter_changes_nothing() -> None:

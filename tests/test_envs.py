@@ -123,7 +123,7 @@ def test_joint_velocity_mode_respects_velocity_and_acceleration_limits():
     assert env.action_space.shape == (7,)
     np.testing.assert_allclose(env.action_space.high, lim.qd_max, rtol=1e-6)
     commands = []
-    env.set_action_filter(lambda tick: commands.append(tick.qd_previous.copy()) or tick.qd_nominal * 10.0)
+    env.set_tick_controller(lambda tick: commands.append(tick.qd_previous.copy()) or tick.qd_nominal * 10.0)
     env.step(lim.qd_max * np.array([1, -1, 1, 1, -1, 1, -1]))
     env.step(np.zeros(7))
     cmd = np.array([*commands, env._qd_cmd])
@@ -140,7 +140,7 @@ def test_action_filter_runs_every_control_tick_with_camera_view_only():
         ticks.append((tick.time, tick.human.time))
         return np.zeros(7)
 
-    env.set_action_filter(spy)
+    env.set_tick_controller(spy)
     env.step(np.array([0.1, 0.0, 0.0]))
     assert len(ticks) == 20
     times = np.array(ticks)

@@ -67,6 +67,10 @@ def test_the_old_names_still_work() -> None:
     from hri_gym import safety
 
     assert safety.VFIFilter is safety.VFIController
+    assert safety.ActionFilter is safety.TickController
+    from hri_gym.envs.base import HRIEnv
+
+    assert HRIEnv.set_action_filter is HRIEnv.set_tick_controller
     sys.modules.pop("hri_gym.safety.filter", None)
     with pytest.warns(DeprecationWarning, match="hri_gym.safety.vfi"):
         old = importlib.import_module("hri_gym.safety.filter")

@@ -58,7 +58,7 @@ def test_wrapped_env_passes_the_checker_and_filters_every_tick(env_id) -> None:
         assert set(report["margin"]) == set(REGIONS)
         assert env.observation_space.contains(obs)
     env.close()
-    assert env.unwrapped.action_filter is None
+    assert env.unwrapped.tick_controller is None
 
 
 def test_unwrapped_reset_starts_the_filter_afresh() -> None:
@@ -266,11 +266,11 @@ class StubEnv(gym.Env):
         self.d_safe = {"arms": 0.4, "torso": 0.5, "head": 0.6}
         self.human = human  # time -> HumanPose | None
         self.n_ticks = n_ticks
-        self.action_filter = None
+        self.tick_controller = None
         self.commands: list[np.ndarray] = []
 
-    def set_action_filter(self, action_filter) -> None:
-        self.action_filter = action_filter
+    def set_tick_controller(self, controller) -> None:
+        self.tick_controller = controller
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -286,7 +286,7 @@ class StubEnv(gym.Env):
             tick.time, tick.q, tick.qd_previous = t, self.q, self.prev
             tick.qd_nominal = np.asarray(action, float)
             tick.human = self.human(t)
-            qd = tick.qd_nominal if self.action_filter is None else self.action_filter(tick)
+            qd = tick.qd_nominal if self.tick_controller is None else self.tick_controller(tick)
             self.commands.append(qd)
             self.q = self.q + qd * self.control_dt
             self.prev = qd
@@ -377,7 +377,7 @@ def test_stub_margin_is_the_smallest_of_the_step() -> None:
         margins.append(env.filter.report.margin.copy())
         return qd
 
-    env.unwrapped.set_action_filter(recording)
+    env.unwrapped.set_tick_controller(recording)
     for _ in range(4):
         margins.clear()
         _, _, _, _, info = env.step(np.zeros(7, np.float32))
@@ -448,9 +448,9 @@ def test_wrapping_an_env_without_the_hook_is_refused() -> None:
 def test_close_removes_the_filter() -> None:
     stub = StubEnv(_camera())
     env = SafetyFilter(stub)
-    assert stub.action_filter is not None
+    assert stub.tick_controller is not None
     env.close()
-    assert stub.action_filter is None
+    assert stub.tick_controller is None
 
 
 @pytest.mark.parametrize("env_id", ["hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"])

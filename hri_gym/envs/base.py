@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.constants import DEFAULT_D_SAFE, N_ARM
 from hri_gym.envs import kernels
 from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
 from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
@@ -19,21 +20,13 @@ from hri_gym.humans.registry import make_human
 from hri_gym.humans.skeleton import N_JOINTS
 from hri_gym.humans.source import HumanSource
 from hri_gym.metrics import ENTITY_NAMES, SafetyMetrics, check_d_safe
+from hri_gym.robot.control import CartesianResolver, solve_ik
 from hri_gym.robot.model import RobotLimits, RobotModel
-from hri_gym.safety.tick import ActionFilter, ControlTick
+from hri_gym.safety.tick import ControlTick, TickController
+from hri_gym.validation import finite_vector
 
 ACTION_MODES = ("ee_velocity", "joint_velocity")
 CAMERAS = ("overview", "side", "top")
-N_ARM = 7
-
-
-def _finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{name} contains NaN or infinite values: {arr!r}")
-    return arr
 
 
 class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
@@ -48,7 +41,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         action_mode: ``"ee_velocity"`` (Cartesian end-effector velocity, m/s) or
             ``"joint_velocity"`` (rad/s).
         policy_hz: policy rate; ``dt = 1 / policy_hz`` is one ``step``.
-        control_hz: control (and physics) rate; the action filter runs at this rate.
+        control_hz: control (and physics) rate; the tick controller runs at this rate.
         max_ee_speed: bound of the Cartesian action in m/s.
         entities: robot points whose distance to the person is measured (``"ee"``, ``"hand"``,
             ``"joint5"``, ``"joint6"``, ``"joint7"``).
@@ -61,7 +54,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
 
-    default_d_safe: Mapping[str, float] = {"arms": 0.4, "torso": 0.5, "head": 0.6}
+    default_d_safe: Mapping[str, float] = DEFAULT_D_SAFE
     default_human = "approach_stay_leave"
     #: Gain (1/s) of the orientation servo that keeps the gripper's attitude in Cartesian mode.
     orientation_gain = 5.0
@@ -133,7 +126,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self.entities = self.metrics.entities
         self._index_model()
 
-        self.action_filter: ActionFilter | None = None
+        self.tick_controller: TickController | None = None
         self._tick = ControlTick(self.control_dt)
         self._renderer: mujoco.Renderer | None = None
         self._set_spaces()
@@ -195,14 +188,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             if not np.array_equal(idx, np.arange(N_ARM)):
                 raise RuntimeError("the Panda's arm joints and actuators must come first in the model")
         self._arm = slice(0, N_ARM)
-        self._jacp = np.zeros((3, m.nv))
-        self._jacr = np.zeros((3, m.nv))
-        self._jac6 = np.zeros((6, N_ARM))
-        self._twist = np.zeros(6)
-        self._sol = np.zeros(6)
-        self._rot_err = np.zeros((3, 3))
-        self._jjt = np.zeros((6, 6))
-        self._damping_eye = self.dls_damping**2 * np.eye(6)
+        self._cartesian = CartesianResolver(m.nv, self.dls_damping)
         # Views into the MjData buffers (an attribute read makes a new array object each time).
         d = self.data
         self._ctrl_view = d.ctrl
@@ -317,7 +303,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         else:
             qd_nom = motion
             v_nom = None
-        if self.action_filter is not None:
+        if self.tick_controller is not None:
             tick = self._tick
             tick.time = t
             tick.q = self._q_arm  # live views of the state, as d.qpos[:7] is
@@ -325,10 +311,10 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             tick.qd_nominal = qd_nom
             tick.v_nominal = v_nom
             tick.qd_previous = self._qd_cmd
-            qd_nom = np.asarray(self.action_filter(tick), dtype=float)
+            qd_nom = np.asarray(self.tick_controller(tick), dtype=float)
             if qd_nom.shape != (N_ARM,) or not np.isfinite(qd_nom).all():
                 raise ValueError(
-                    f"the action filter returned {qd_nom!r}; it must return 7 finite joint "
+                    f"the tick controller returned {qd_nom!r}; it must return 7 finite joint "
                     "velocities (rad/s)"
                 )
         # The robot's own interface: velocity and acceleration limits on the command, written
@@ -345,35 +331,10 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         return False
 
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
-        """Damped least squares of ``[v; w]``, ``w`` servoing the gripper to its attitude goal.
-
-        MuJoCo's own small dense routines, not a compiled kernel: a Cholesky solve of ours
-        differs from ``mju_cholFactor`` in the last bit, and that bit, fed back through the
-        physics and the filter, moved a relax-heavy benchmark episode by centimetres.
-        """
-        m, d = self.model, self.data
-        # MuJoCo's small dense-matrix routines: numpy's per-call cost is larger at this size.
-        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._ee_site)
-        jac = self._jac6
-        jac[:3] = self._jacp[:, :N_ARM]
-        jac[3:] = self._jacr[:, :N_ARM]
-        e = self._rot_err
-        mujoco.mju_mulMatMatT(e, self._ee_xmat.reshape(3, 3), self._attitude_goal())
-        # Small-angle axis of the rotation that takes the current attitude back to the held one.
-        k = -0.5 * self.orientation_gain
-        twist = self._twist
-        twist[:3] = v
-        twist[3] = k * (e[2, 1] - e[1, 2])
-        twist[4] = k * (e[0, 2] - e[2, 0])
-        twist[5] = k * (e[1, 0] - e[0, 1])
-        a = self._jjt
-        mujoco.mju_mulMatMatT(a, jac, jac)
-        a += self._damping_eye
-        mujoco.mju_cholFactor(a, 0.0)
-        mujoco.mju_cholSolve(self._sol, a, twist)
-        qd = np.empty(N_ARM)
-        mujoco.mju_mulMatTVec(qd, jac, self._sol)
-        return qd
+        """The joint velocity for the end-effector velocity ``v`` (:class:`CartesianResolver`)."""
+        return self._cartesian.resolve(
+            self.model, self.data, self._ee_site, self._ee_xmat, v, self._attitude_goal(), self.orientation_gain
+        )
 
     def _update_human(self, t: float) -> None:
         """Pose the person's body for time ``t`` (every control tick)."""
@@ -445,9 +406,25 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
 
     # -- user hooks -----------------------------------------------------------------------------
 
-    def set_action_filter(self, action_filter: ActionFilter | None) -> None:
-        """Install ``action_filter`` to run at every control tick (None removes it)."""
-        self.action_filter = action_filter
+    def set_tick_controller(self, controller: TickController | None) -> None:
+        """Install ``controller`` to run at every control tick (None removes it).
+
+        The env only calls it (``controller(tick)`` -> 7 joint velocities, rad/s), so any
+        callable on a :class:`~hri_gym.safety.ControlTick` will do.
+        """
+        self.tick_controller = controller
+
+    #: The hook's name before issue 17.
+    set_action_filter = set_tick_controller
+
+    @property
+    def action_filter(self) -> TickController | None:
+        """The installed tick controller (its name before issue 17)."""
+        return self.tick_controller
+
+    @action_filter.setter
+    def action_filter(self, controller: TickController | None) -> None:
+        self.tick_controller = controller
 
     def ik(
         self,
@@ -462,49 +439,13 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         Raises:
             ValueError: if the pose is out of reach (residual above 1 mm).
         """
-        goal = _finite_vector(target, (3,), "target")
-        m, d = self.model, self._scratch
-        d.qpos[:] = 0.0
-        d.qpos[self._qpos_idx] = self.robot.q_home if q_start is None else np.asarray(q_start)
-        mujoco.mj_kinematics(m, d)
-        rot_goal = (
-            d.site_xmat[self._ee_site].reshape(3, 3).copy()
-            if rotation is None
-            else _finite_vector(rotation, (3, 3), "rotation")
+        goal = finite_vector(target, (3,), "target")
+        rot_goal = None if rotation is None else finite_vector(rotation, (3, 3), "rotation")
+        q0 = self.robot.q_home if q_start is None else np.asarray(q_start)
+        return solve_ik(
+            self.model, self._scratch, self._ee_site, self._qpos_idx, self._qvel_idx, self.limits, q0, goal,
+            rot_goal, iters,
         )
-        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        lim = self.limits
-        for _ in range(iters):
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            err_p = goal - d.site_xpos[self._ee_site]
-            rot = d.site_xmat[self._ee_site].reshape(3, 3) @ rot_goal.T
-            err_r = -0.5 * np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
-            if np.trace(rot) < 1.0:  # far from the goal attitude: the small-angle error stalls
-                err_r = err_r / max(float(np.linalg.norm(err_r)), 1e-9)
-            if np.linalg.norm(err_p) < 1e-5 and np.linalg.norm(err_r) < 1e-4:
-                break
-            mujoco.mj_jacSite(m, d, jacp, jacr, self._ee_site)
-            jac = np.vstack((jacp[:, self._qvel_idx], jacr[:, self._qvel_idx]))
-            err = np.concatenate((err_p, err_r))
-            inv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-4 * np.eye(6))
-            # The redundant degree of freedom drifts towards mid-range, away from the limits.
-            centre = 0.02 * (0.5 * (lim.q_min + lim.q_max) - d.qpos[self._qpos_idx])
-            dq = inv @ err + (np.eye(N_ARM) - inv @ jac) @ centre
-            dq *= min(1.0, 0.2 / max(np.abs(dq).max(), 1e-12))
-            q = np.clip(d.qpos[self._qpos_idx] + dq, lim.q_min + 1e-3, lim.q_max - 1e-3)
-            d.qpos[self._qpos_idx] = q
-        mujoco.mj_kinematics(m, d)
-        residual = float(np.linalg.norm(goal - d.site_xpos[self._ee_site]))
-        rot = d.site_xmat[self._ee_site].reshape(3, 3) @ rot_goal.T
-        angle = float(np.arccos(np.clip(0.5 * (np.trace(rot) - 1.0), -1.0, 1.0)))
-        if residual > 1e-3 or angle > 1e-2:
-            raise ValueError(
-                f"target {goal.tolist()} is out of the Panda's reach with the gripper's attitude "
-                f"(IK residual {residual:.3f} m, {np.degrees(angle):.1f} deg); choose a point "
-                "about 0.3-0.8 m from the base"
-            )
-        return d.qpos[self._qpos_idx].copy()
 
     # -- rendering ------------------------------------------------------------------------------
 

@@ -11,9 +11,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-N_ARM = 7
-
-
 # -- the robot's command limits --------------------------------------------------------------
 
 

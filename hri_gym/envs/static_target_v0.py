@@ -8,8 +8,9 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from hri_gym.envs.base import HRIEnv, _finite_vector
+from hri_gym.envs.base import HRIEnv
 from hri_gym.envs.scene import build_scene
+from hri_gym.validation import finite_vector
 
 
 class StaticTargetEnv(HRIEnv):
@@ -67,7 +68,7 @@ class StaticTargetEnv(HRIEnv):
     default_target = (0.5, 0.0, 0.5)
 
     def __init__(self, target: npt.ArrayLike | None = None, **kwargs: Any) -> None:
-        self.target = _finite_vector(self.default_target if target is None else target, (3,), "target")
+        self.target = finite_vector(self.default_target if target is None else target, (3,), "target")
         self._q_start: np.ndarray | None = None
         super().__init__(**kwargs)
         self._q_start = self.ik(self.target)

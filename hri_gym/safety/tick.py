@@ -1,8 +1,8 @@
 """What passes between an env's control loop and a safety controller at each control tick.
 
-The env fills one :class:`ControlTick` per tick and calls its action filter (any
-:class:`ActionFilter`); the controllers in hri_gym and ``baselines/`` are
-:class:`TickController` objects, which also leave a :class:`TickReport` of what they did.
+The env fills one :class:`ControlTick` per tick and calls its tick controller (a
+:class:`TickController`: the controllers in hri_gym and ``baselines/``, which also leave a
+:class:`TickReport` of what they did; the env itself only calls it).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hri_gym.safety import reasons
 
 
 class ControlTick:
-    """What an action filter sees at one control tick (one object, refreshed every tick).
+    """What a tick controller sees at one control tick (one object, refreshed every tick).
 
     Attributes:
         time: simulation time in seconds.
@@ -41,12 +41,6 @@ class ControlTick:
         self.qd_previous = np.zeros(N_ARM)
         self.v_nominal: np.ndarray | None = None
         self.human: HumanPose | None = None
-
-
-class ActionFilter(Protocol):
-    """What an env's control-tick hook takes: the tick in, the joint velocity to send out."""
-
-    def __call__(self, tick: ControlTick) -> np.ndarray: ...
 
 
 class TickReport:
@@ -131,3 +125,7 @@ class TickController(Protocol):
     def __call__(self, tick: ControlTick) -> np.ndarray: ...
 
     def reset(self) -> None: ...
+
+
+#: The per-tick controller's name before issue 17 (the env's hook type).
+ActionFilter = TickController

@@ -1,4 +1,4 @@
-"""Wrappers that run a per-tick action filter in an env: `SafetyFilter` (VFI) and its base class."""
+"""Wrappers that run a per-tick controller in an env: `SafetyFilter` (VFI) and its base class."""
 
 from __future__ import annotations
 
@@ -35,12 +35,12 @@ class ActionFilterWrapper(gym.Wrapper):
     def __init__(self, env: gym.Env, controller: TickController) -> None:
         super().__init__(env)
         base: Any = env.unwrapped  # an HRIEnv or a stand-in with its control-tick hook
-        if not hasattr(base, "set_action_filter"):
+        if not hasattr(base, "set_tick_controller"):
             raise ValueError(
                 f"{type(self).__name__} wraps hri_gym environments; {type(base).__name__} has no control-tick hook"
             )
         self.controller = controller
-        base.set_action_filter(self._tick)
+        base.set_tick_controller(self._tick)
         self._clear()
 
     def _clear(self) -> None:
@@ -96,7 +96,7 @@ class ActionFilterWrapper(gym.Wrapper):
 
     def close(self) -> None:
         base: Any = self.env.unwrapped
-        base.set_action_filter(None)
+        base.set_tick_controller(None)
         super().close()
 
 
@@ -141,7 +141,7 @@ class SafetyFilter(ActionFilterWrapper):
             )
             use_zeta = bool(options.pop("zeta"))
         base: Any = env.unwrapped
-        if not hasattr(base, "set_action_filter"):
+        if not hasattr(base, "set_tick_controller"):
             raise ValueError(
                 f"SafetyFilter wraps hri_gym environments; {type(base).__name__} has no control-tick hook"
             )
