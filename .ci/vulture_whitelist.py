@@ -33,4 +33,3 @@ CALM_S  # tests/hostile/test_stream_flood.py: named for the reader
 # Dead, in files frozen during issue 16 (issue 17 phase 2 removes them and these lines):
 _._lhand  # envs/scene.py: mocap ids never read
 _._rhand
-_.as_row  # metrics.py: EpisodeSummary.as_row

@@ -9,7 +9,7 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Final
 
-__all__ = ["DEEP", "DEFAULT_D_SAFE", "N_ARM", "REGIONS", "SKELETON_RATE_HZ"]
+__all__ = ["DEEP", "DEFAULT_D_SAFE", "ENTITY_NAMES", "N_ARM", "REGIONS", "SKELETON_RATE_HZ"]
 
 #: Joints of the Panda's arm (the fingers not counted): the size of a joint-velocity command.
 N_ARM: Final = 7
@@ -17,6 +17,10 @@ N_ARM: Final = 7
 #: The three safety regions of the human body, each with its own safe distance, in the order
 #: every per-region array uses.
 REGIONS: Final[tuple[str, ...]] = ("arms", "torso", "head")
+
+#: Robot points the metrics (and the safety filter) can measure by name; each is a site
+#: ``<name>_site`` of the Panda MJCF (any other entity names one of its bodies).
+ENTITY_NAMES: Final[tuple[str, ...]] = ("ee", "hand", "joint7", "joint6", "joint5")
 
 #: Default safe distance (m) per region: the thesis's test 8 (arms 0.4, torso 0.5, head 0.6).
 DEFAULT_D_SAFE: Final = MappingProxyType({"arms": 0.4, "torso": 0.5, "head": 0.6})

@@ -2,61 +2,19 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from hri_gym.constants import DEEP, ENTITY_NAMES, REGIONS
 from hri_gym.geometry import pose_region_distances
-from hri_gym.humans.skeleton import REGIONS
+from hri_gym.validation import check_d_safe, check_entities
 
-#: Depth (m) inside a safe distance from which time counts as "deep" in the summary.
-DEEP = 0.02
-
-#: Robot points the metrics (and the safety filter) can measure; each is a site ``<name>_site``.
-ENTITY_NAMES: tuple[str, ...] = ("ee", "hand", "joint7", "joint6", "joint5")
-
-
-def check_d_safe(d_safe: Mapping[str, float] | None, defaults: Mapping[str, float]) -> dict[str, float]:
-    """Validated safe distances per region (metres); regions left out keep ``defaults``.
-
-    Raises:
-        ValueError: for an unknown region or a negative or non-finite distance.
-    """
-    out = {r: float(defaults[r]) for r in REGIONS}
-    if d_safe is None:
-        return out
-    if not isinstance(d_safe, Mapping):
-        raise ValueError(f"d_safe must be a dict region -> metres with regions {REGIONS}; got {d_safe!r}")
-    for region, value in d_safe.items():
-        if region not in REGIONS:
-            raise ValueError(f"d_safe has unknown region {region!r}; the regions are {REGIONS}")
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"d_safe[{region!r}] must be a number of metres; got {value!r}") from None
-        if not math.isfinite(v) or v < 0:
-            raise ValueError(f"d_safe[{region!r}] must be finite and >= 0 metres; got {value!r}")
-        out[region] = v
-    return out
-
-
-def check_entities(entities: tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """Validated robot entity names: :data:`ENTITY_NAMES` or a body of the Panda MJCF
-    (``"panda_<...>"``, e.g. ``"panda_link4"``); at least one, no repeats."""
-    ents = tuple(entities)
-    if not ents:
-        raise ValueError(f"entities must name at least one robot point of {ENTITY_NAMES}")
-    for e in ents:
-        if not isinstance(e, str) or not (e in ENTITY_NAMES or e.startswith("panda_")):
-            raise ValueError(
-                f"unknown robot entity {e!r}; choose from {ENTITY_NAMES} or a Panda body such as 'panda_link4'"
-            )
-    if len(set(ents)) != len(ents):
-        raise ValueError(f"entities must not repeat; got {ents}")
-    return ents
+# DEEP, ENTITY_NAMES and the checks live in hri_gym.constants and hri_gym.validation since issue
+# 17; re-exported for code that imported them from here.
+__all__ = ["DEEP", "ENTITY_NAMES", "EpisodeSummary", "SafetyMetrics", "check_d_safe", "check_entities"]
 
 
 @dataclass(frozen=True)
@@ -83,17 +41,6 @@ class EpisodeSummary:
     max_violation: dict[str, float]
     cost_rate: float
     collision_steps: int
-
-    def as_row(self) -> dict[str, float]:
-        row: dict[str, float] = {"steps": self.steps, "duration_s": self.duration}
-        for r in REGIONS:
-            row[f"min_distance_{r}"] = self.min_distance[r]
-            row[f"time_unsafe_{r}"] = self.time_unsafe[r]
-            row[f"time_unsafe_deep_{r}"] = self.time_unsafe_deep[r]
-            row[f"max_violation_{r}"] = self.max_violation[r]
-        row["cost_rate"] = self.cost_rate
-        row["collision_steps"] = self.collision_steps
-        return row
 
 
 class SafetyMetrics:

@@ -1,4 +1,5 @@
-"""Small argument checks shared across the package: positive numbers, finite vectors, sort keys and "did you mean" hints.
+"""Small argument checks shared across the package: positive numbers, finite vectors,
+safe distances, robot entities, sort keys and "did you mean" hints.
 
 Each raises ``ValueError`` with a message naming the argument and what it got.
 """
@@ -8,13 +9,15 @@ from __future__ import annotations
 import difflib
 import math
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["did_you_mean", "finite_vector", "natural_key", "positive"]
+from hri_gym.constants import ENTITY_NAMES, REGIONS
+
+__all__ = ["check_d_safe", "check_entities", "did_you_mean", "finite_vector", "natural_key", "positive"]
 
 
 def positive(value: Any, name: str, unit: str = "") -> float:
@@ -52,3 +55,43 @@ def finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np
     if not np.isfinite(arr).all():
         raise ValueError(f"{name} contains NaN or infinite values: {arr!r}")
     return arr
+
+
+def check_d_safe(d_safe: Mapping[str, float] | None, defaults: Mapping[str, float]) -> dict[str, float]:
+    """Validated safe distances per region (metres); regions left out keep ``defaults``.
+
+    Raises:
+        ValueError: for an unknown region or a negative or non-finite distance.
+    """
+    out = {r: float(defaults[r]) for r in REGIONS}
+    if d_safe is None:
+        return out
+    if not isinstance(d_safe, Mapping):
+        raise ValueError(f"d_safe must be a dict region -> metres with regions {REGIONS}; got {d_safe!r}")
+    for region, value in d_safe.items():
+        if region not in REGIONS:
+            raise ValueError(f"d_safe has unknown region {region!r}; the regions are {REGIONS}")
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"d_safe[{region!r}] must be a number of metres; got {value!r}") from None
+        if not math.isfinite(v) or v < 0:
+            raise ValueError(f"d_safe[{region!r}] must be finite and >= 0 metres; got {value!r}")
+        out[region] = v
+    return out
+
+
+def check_entities(entities: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """Validated robot entity names: :data:`~hri_gym.constants.ENTITY_NAMES` or a body of the Panda MJCF
+    (``"panda_<...>"``, e.g. ``"panda_link4"``); at least one, no repeats."""
+    ents = tuple(entities)
+    if not ents:
+        raise ValueError(f"entities must name at least one robot point of {ENTITY_NAMES}")
+    for e in ents:
+        if not isinstance(e, str) or not (e in ENTITY_NAMES or e.startswith("panda_")):
+            raise ValueError(
+                f"unknown robot entity {e!r}; choose from {ENTITY_NAMES} or a Panda body such as 'panda_link4'"
+            )
+    if len(set(ents)) != len(ents):
+        raise ValueError(f"entities must not repeat; got {ents}")
+    return ents

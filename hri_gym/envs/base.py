@@ -12,18 +12,18 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from hri_gym.constants import DEFAULT_D_SAFE, N_ARM
+from hri_gym.constants import DEFAULT_D_SAFE, ENTITY_NAMES, N_ARM
 from hri_gym.envs import kernels
 from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
 from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.registry import make_human
 from hri_gym.humans.skeleton import N_JOINTS
 from hri_gym.humans.source import HumanSource
-from hri_gym.metrics import ENTITY_NAMES, SafetyMetrics, check_d_safe
+from hri_gym.metrics import SafetyMetrics
 from hri_gym.robot.control import CartesianResolver, solve_ik
 from hri_gym.robot.model import RobotLimits, RobotModel
 from hri_gym.safety.tick import ControlTick, TickController
-from hri_gym.validation import finite_vector
+from hri_gym.validation import check_d_safe, finite_vector
 
 ACTION_MODES = ("ee_velocity", "joint_velocity")
 CAMERAS = ("overview", "side", "top")

@@ -24,9 +24,9 @@ from abc import ABC, abstractmethod
 import numba
 import numpy as np
 
+from hri_gym.constants import N_ARM
 from hri_gym.geometry import CriticalPoints, SkeletonObstacle
 from hri_gym.humans.skeleton import REGIONS
-from hri_gym.metrics import check_d_safe, check_entities
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import (
     JointAccelerationLimit,
@@ -44,7 +44,8 @@ from hri_gym.safety.reasons import (
     ROBOT_OUT_OF_LIMITS,
     ROBOT_STATE_NOT_FINITE,
 )
-from hri_gym.safety.tick import N_ARM, ControlTick, TickReport
+from hri_gym.safety.tick import ControlTick, TickReport
+from hri_gym.validation import check_d_safe, check_entities
 
 #: How far past a range limit (rad) a joint may be before the robot is stopped; within it the
 #: range bounds pull the joint back. The simulator's limits are soft and its velocity servos

@@ -12,7 +12,6 @@ import numpy as np
 from hri_gym.constants import DEFAULT_D_SAFE
 from hri_gym.humans.prediction import Predictor
 from hri_gym.humans.skeleton import REGIONS
-from hri_gym.metrics import check_d_safe, check_entities
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, Rows
 from hri_gym.safety.guard import GuardedController, TickState
@@ -20,6 +19,7 @@ from hri_gym.safety.person import PersonTracker
 from hri_gym.safety.qp import BACKENDS, FilterProblem, QPSolution, QPSolver
 from hri_gym.safety.reasons import QP_INFEASIBLE, SOLVER_FAILED, SOLVER_TIMEOUT
 from hri_gym.safety.relax import SLACK_TOLERANCE, Relaxation, RelaxedSolution
+from hri_gym.validation import check_d_safe, check_entities
 
 #: What the filter does when its hard QP has no solution (``FilterConfig.on_infeasible``).
 ON_INFEASIBLE = ("relax", "stop")
