@@ -84,7 +84,7 @@ class PotentialFieldController(ReactiveController):
                 continue
             if speed > cfg.max_speed:
                 v *= cfg.max_speed / speed
-            qd += dls_inverse(self.jacobians[e], v, cfg.damping)
+            qd += dls_inverse(self.entity_jacobians[e], v, cfg.damping)
         return qd
 
 

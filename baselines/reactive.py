@@ -37,9 +37,9 @@ class ReactiveController(GuardedController):
         super().__init__(robot, d_safe, entities, dt)
 
     @property
-    def jacobians(self) -> np.ndarray:
+    def entity_jacobians(self) -> np.ndarray:
         """``(E, 3, 7)`` the entities' translation Jacobians at this tick."""
-        return self.state.jacobians
+        return self.state.entity_jacobians
 
     def decide(self, state: TickState) -> np.ndarray:
         return self.command(state.time, state.q, state.nominal, state.critical, state.full)

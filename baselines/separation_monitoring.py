@@ -104,7 +104,7 @@ class SeparationMonitoringController(ReactiveController):
         if self.holding:
             self.speed_scale = 0.0
             return self.stop(bounds, f"{PROTECTIVE_STOP}: separation {separation:.3f} m")
-        speed = max(float(np.linalg.norm(j @ nominal)) for j in self.jacobians)
+        speed = max(float(np.linalg.norm(j @ nominal)) for j in self.entity_jacobians)
         allowed = cfg.allowed_speed(separation)
         self.speed_scale = 1.0 if speed <= allowed else allowed / speed
         return self.speed_scale * nominal

@@ -4,7 +4,7 @@ The robot's own limits answer :class:`JointBounds` (they are the QP's box, and s
 every mode); the distance constraints answer :class:`Rows` ``G qd <= h`` (they may be relaxed
 when the problem has no solution). ``state`` is the guard's
 :class:`~hri_gym.safety.guard.TickState`: ``q``, ``qd_previous``, the entities' ``positions``
-and ``jacobians`` and the person's ``critical`` places.
+and ``entity_jacobians`` and the person's ``critical`` places.
 """
 
 from __future__ import annotations
@@ -162,21 +162,21 @@ class HumanDistanceConstraint:
     def n_rows(self, n_entities: int) -> int:
         return n_entities if self.one_jacobian else n_entities * self._active.shape[0]
 
-    def compute_rows(self, critical: CriticalPoints, jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def compute_rows(self, critical: CriticalPoints, entity_jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rows for entity translation Jacobians ``(E, 3, 7)``.
 
         Returns:
             ``G`` ``(k, 7)``, ``h`` ``(k,)``, and the region index of each row ``(k,)``.
         """
-        g, h, region, _, _ = self._kernel_rows(critical, jacobians)
+        g, h, region, _, _ = self._kernel_rows(critical, entity_jacobians)
         return g, h, region
 
     def _kernel_rows(
-        self, critical: CriticalPoints, jacobians: np.ndarray
+        self, critical: CriticalPoints, entity_jacobians: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``G``, ``h``, region, scale and pose of every row in one compiled pass
         (:meth:`compute_rows_reference` is the numpy version)."""
-        n_e, n_j = jacobians.shape[0], jacobians.shape[-1]
+        n_e, n_j = entity_jacobians.shape[0], entity_jacobians.shape[-1]
         k = self.n_rows(n_e)
         grad, h, scale = np.empty((k, 3)), np.empty(k), np.empty(k)
         region, pose = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
@@ -186,15 +186,15 @@ class HumanDistanceConstraint:
             self.MIN_SCALE_DISTANCE, grad, h, scale, region, pose,
         )
         # The Jacobian product in numpy, as the reference does: the same rounding, to the bit.
-        g = -np.matmul(grad.reshape(n_e, k // n_e, 3), jacobians).reshape(-1, n_j)
+        g = -np.matmul(grad.reshape(n_e, k // n_e, 3), entity_jacobians).reshape(-1, n_j)
         return g, h, region, scale, pose
 
     def compute_rows_reference(
-        self, critical: CriticalPoints, jacobians: np.ndarray
+        self, critical: CriticalPoints, entity_jacobians: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`compute_rows` in numpy (the plain version the tests hold the kernel to)."""
         active = self._active
-        n_e = jacobians.shape[0]
+        n_e = entity_jacobians.shape[0]
         if self.one_jacobian:
             rows = np.arange(n_e)
             region = active[np.nanargmin(critical.margin[:, active], axis=1)]
@@ -212,7 +212,7 @@ class HumanDistanceConstraint:
             vel = critical.velocity[:, active]
         # Gradient of D w.r.t. the robot point: 2 (p - c) = 2 d u for squared rows, u for the plane.
         grad = np.where(plane, 1.0, 2.0 * d)[..., None] * direction  # (E, R', 3)
-        g = -np.matmul(grad, jacobians).reshape(-1, jacobians.shape[-1])
+        g = -np.matmul(grad, entity_jacobians).reshape(-1, entity_jacobians.shape[-1])
         h = self.eta_d * np.where(plane, d - ds, d * d - ds * ds)
         if self.use_zeta:
             h = h - (grad * vel).sum(axis=-1)  # dD/dt = -grad . v_closest
@@ -220,13 +220,13 @@ class HumanDistanceConstraint:
 
     def compute(self, state: TickState) -> Rows:
         """The rows for the guard's state, named, scaled to m/s and with their pose."""
-        g, h, region, scale, pose = self._kernel_rows(state.critical, state.jacobians)
+        g, h, region, scale, pose = self._kernel_rows(state.critical, state.entity_jacobians)
         return Rows(g, h, self._row_names(state.entities, region), scale, pose)
 
     def compute_reference(self, state: TickState) -> Rows:
         """:meth:`compute` in numpy."""
         critical, entities = state.critical, state.entities
-        g, h, region = self.compute_rows_reference(critical, state.jacobians)
+        g, h, region = self.compute_rows_reference(critical, state.entity_jacobians)
         entity = np.repeat(np.arange(len(entities)), g.shape[0] // len(entities))
         d = critical.distance[entity, region]
         plane = critical.case[entity, region] == PLANE
@@ -303,12 +303,12 @@ class FloorConstraint:
         self.eta = float(eta)
         self._names: dict[tuple[str, ...], tuple[tuple[str, ...], np.ndarray, np.ndarray]] = {}
 
-    def compute_rows(self, positions: np.ndarray, jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def compute_rows(self, positions: np.ndarray, entity_jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rows for entity positions ``(E, 3)`` and translation Jacobians ``(E, 3, 7)``."""
-        return -jacobians[:, 2, :], self.eta * (positions[:, 2] - self.height)
+        return -entity_jacobians[:, 2, :], self.eta * (positions[:, 2] - self.height)
 
     def compute(self, state: TickState) -> Rows:
-        g, h = self.compute_rows(state.positions, state.jacobians)
+        g, h = self.compute_rows(state.positions, state.entity_jacobians)
         cached = self._names.get(state.entities)
         if cached is None:
             n = len(state.entities)

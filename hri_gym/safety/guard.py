@@ -62,19 +62,20 @@ class TickState:
         time: s. q, qd_previous, nominal: ``(7,)`` rad, rad/s (the previous command, the
             policy's joint velocity). v_nominal: ``(3,)`` m/s or None (joint-velocity policy).
         physical: velocity and acceleration bounds; full: those with the range limits.
-        entities: the robot points' names; positions ``(E, 3)`` m; jacobians ``(E, 3, 7)``.
+        entities: the robot points' names; positions ``(E, 3)`` m; entity_jacobians ``(E, 3, 7)``
+            (their translation Jacobians).
         obstacle: the person; critical: their closest places to the entities.
     """
 
     __slots__ = (
-        "critical", "entities", "full", "jacobians", "nominal", "obstacle", "physical",
+        "critical", "entities", "entity_jacobians", "full", "nominal", "obstacle", "physical",
         "positions", "q", "qd_previous", "time", "v_nominal",
     )
 
     def __init__(self, entities: tuple[str, ...]) -> None:
         self.entities = entities
         self.positions = np.zeros((len(entities), 3))
-        self.jacobians = np.zeros((len(entities), 3, N_ARM))
+        self.entity_jacobians = np.zeros((len(entities), 3, N_ARM))
         self.time = 0.0
         self.q = np.zeros(N_ARM)
         self.qd_previous = np.zeros(N_ARM)
@@ -270,7 +271,7 @@ class GuardedController(ABC):
         self.robot.forward(s.q)
         for i, name in enumerate(self.entities):
             s.positions[i] = self.robot.frame_position(name)
-            s.jacobians[i] = self.robot.frame_jacobian(name)
+            s.entity_jacobians[i] = self.robot.frame_jacobian(name)
         s.critical = obstacle.query(s.positions)
         self.report.margin[:] = np.where(self.active, s.critical.margin.min(axis=0), np.nan)
 

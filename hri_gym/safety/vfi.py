@@ -160,7 +160,7 @@ class VFIController(GuardedController):
         """The QP of one tick (thesis eq. 5.13) for a state that passed the guard."""
         rows = [c.compute(state) for c in self.constraints]
         entities = state.entities
-        j_t = state.jacobians[0] if entities[0] == "ee" else self.robot.frame_jacobian("ee")
+        j_t = state.entity_jacobians[0] if entities[0] == "ee" else self.robot.frame_jacobian("ee")
         lam = self.config.damping
         if self.config.objective == "thesis" and state.v_nominal is not None:
             w = j_t.T @ j_t + lam * self._eye
