@@ -1,5 +1,5 @@
 # Names vulture (`vulture hri_gym baselines benchmarks tests .ci/vulture_whitelist.py`) reports as
-# unused that are used after all, or that wait for issue 17's phase 2. Parsed by vulture, never run.
+# unused that are used after all. Parsed by vulture, never run.
 # ruff: noqa
 _ = object()
 
@@ -29,7 +29,3 @@ _.log_message  # tests/test_datasets.py
 _.do_GET
 sleep_job  # tests/hostile/slow_jobs.py
 CALM_S  # tests/hostile/test_stream_flood.py: named for the reader
-
-# Dead, in files frozen during issue 16 (issue 17 phase 2 removes them and these lines):
-_._lhand  # envs/scene.py: mocap ids never read
-_._rhand

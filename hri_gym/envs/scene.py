@@ -89,7 +89,7 @@ class HumanBody:
         if not np.array_equal(self.mocap_ids, np.arange(first, first + len(self.PARTS))):
             raise RuntimeError("the human's mocap bodies must be contiguous; build them with add_to")
         self._seg = slice(first, first + n_seg)
-        self._head, self._torso, self._lhand, self._rhand = (int(i) for i in self.mocap_ids[n_seg:])
+        self._head, self._torso = (int(i) for i in self.mocap_ids[n_seg : n_seg + 2])  # then the hands
         g0 = int(self.geom_ids[0])
         if not np.array_equal(self.geom_ids, np.arange(g0, g0 + len(self.PARTS))):
             raise RuntimeError("the human's geoms must be contiguous; build them with add_to")
@@ -339,7 +339,3 @@ def robot_geom_mask(model: mujoco.MjModel, prefix: str = "panda_") -> np.ndarray
 def human_geom_mask(model: mujoco.MjModel) -> np.ndarray:
     """Boolean ``(ngeom,)`` mask of the person's geoms."""
     return np.array([(model.geom(i).name or "").startswith(HUMAN_PREFIX) for i in range(model.ngeom)])
-
-
-def names(model: mujoco.MjModel, geom_ids: Sequence[int]) -> list[str]:
-    return [model.geom(int(g)).name for g in geom_ids]
