@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 import hri_gym  # noqa: F401  (registers the environments)
+from hri_gym.constants import DEEP  # m inside the zone that counts as "deep"
 from hri_gym.humans import ArrayHuman
 from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.policies import GoToTarget
@@ -31,7 +32,6 @@ STANDING = np.array(
     ]
 )
 ENTITY_SETS = (("ee",), ("ee", "joint6"), ("ee", "joint6", "panda_link4"))
-DEEP = 0.02  # m inside the zone that counts as "deep"
 
 
 def approaching_person(seconds: float, rate_hz: float = 30.0) -> np.ndarray:

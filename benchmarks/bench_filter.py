@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from hri_gym.constants import DEFAULT_D_SAFE
 from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.humans.scripted import ScriptedHuman
 from hri_gym.robot.model import RobotModel
@@ -29,7 +30,7 @@ def run(
     the current pose only)."""
     robot = RobotModel.panda()
     config = FilterConfig(
-        d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2, entities=entities, jacobians=jacobians
+        d_safe=DEFAULT_D_SAFE, k_sigma=0.2, entities=entities, jacobians=jacobians
     )
     predictor = ConstantVelocityPredictor(horizon=horizon, sigma_rate=0.1) if horizon else None
     filt = VFIController(robot, config, predictor, dt=0.001)

@@ -84,6 +84,7 @@ from typing import Any
 
 import numpy as np
 
+from hri_gym.constants import DEFAULT_D_SAFE, N_ARM
 from hri_gym.geometry import PLANE, POINT, SEGMENT, TRIANGLE_EDGES, SkeletonObstacle
 from hri_gym.humans.prediction import ConstantVelocityPredictor, PoseHistory
 from hri_gym.humans.scripted import ScriptedHuman
@@ -106,7 +107,6 @@ from hri_gym.safety import (
     stop_command,
 )
 
-N_ARM = 7
 TOLERANCE = 1e-6
 #: Our "ee" (the TCP) lies this far beyond the flange along the flange's z (m), as in panda.xml.
 EE_BEYOND_FLANGE = 0.1034
@@ -355,7 +355,7 @@ def run_case(
     """
     robot = RobotModel.panda()
     config = FilterConfig(
-        d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2, entities=entities,
+        d_safe=DEFAULT_D_SAFE, k_sigma=0.2, entities=entities,
         jacobians=3, objective=objective,
     )
     dt = 0.001
