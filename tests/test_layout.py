@@ -43,21 +43,6 @@ def test_benchmarks_reach_the_baselines_in_either_layout() -> None:
     assert baselines_module("rl") is baselines.rl
 
 
-def test_the_phase_2_files_agree_with_the_constants_module() -> None:
-    """Until issue 17's phase 2 switches them to hri_gym.constants, the copies must agree."""
-    from hri_gym import constants, metrics
-    from hri_gym.envs import base
-    from hri_gym.humans import skeleton
-    from hri_gym.safety import tick
-    from hri_gym.safety.vfi import FilterConfig
-
-    assert base.N_ARM == tick.N_ARM == constants.N_ARM
-    assert dict(base.HRIEnv.default_d_safe) == dict(constants.DEFAULT_D_SAFE)
-    assert dict(FilterConfig().d_safe) == dict(constants.DEFAULT_D_SAFE)
-    assert metrics.DEEP == constants.DEEP
-    assert skeleton.REGIONS is constants.REGIONS
-
-
 def test_the_old_names_still_work() -> None:
     """Renamed in issue 17: the old names are aliases, the old module a deprecated shim."""
     import importlib
