@@ -178,6 +178,7 @@ def time_geometry(repeats: int) -> float:
 def filter_problems(ticks: int) -> list[Any]:
     """The QPs of a closed-loop filter run near the person (``bench_filter.py``'s loop), the
     ones where the nominal is unsafe (the filter solves only those)."""
+    from hri_gym.constants import DEFAULT_D_SAFE
     from hri_gym.humans.prediction import ConstantVelocityPredictor
     from hri_gym.humans.scripted import ScriptedHuman
     from hri_gym.robot.model import RobotModel
@@ -185,7 +186,7 @@ def filter_problems(ticks: int) -> list[Any]:
     from hri_gym.safety.tick import ControlTick
 
     robot = RobotModel.panda()
-    config = FilterConfig(d_safe={"arms": 0.4, "torso": 0.5, "head": 0.6}, k_sigma=0.2)
+    config = FilterConfig(d_safe=DEFAULT_D_SAFE, k_sigma=0.2)
     filt = VFIController(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=0.001)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
     tick = ControlTick(0.001)
