@@ -174,7 +174,6 @@ def _slots_reference(
     )
 
 
-
 @numba.njit(cache=True, nogil=True)
 def _pose_distance_kernel(  # pragma: no cover - compiled; held to SkeletonObstacle by the tests
     points, pose, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, out

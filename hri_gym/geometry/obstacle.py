@@ -236,7 +236,6 @@ class SkeletonObstacle:
         return self.query(points).distance
 
 
-
 # -- one complete pose, distances only (the env's per-step metrics) ---------------------------
 
 

@@ -87,9 +87,7 @@ for _table in (REGION_MASK, PRIMITIVE_REGION, PRIMITIVE_JOINTS, PRIMITIVE_KIND):
 
 
 # ---------------------------------------------------------------------------------------------
-# The person as an obstacle for the control loop: prepared once per camera frame, queried at
-# every control tick. The metrics use it too, so the env's distances and the filter's rows are
-# the same computation.
+# The obstacle's slots (hri_gym.geometry.obstacle): every region as bounded segments.
 # ---------------------------------------------------------------------------------------------
 
 
@@ -119,6 +117,4 @@ def _obstacle_slots() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 _SLOT_A, _SLOT_B, _SLOT_C, _SLOT_USED = _obstacle_slots()
 _TORSO_REGION = REGIONS.index("torso")
-_REGION_ROW = np.arange(len(REGIONS))[None, :]
-
 _TRI_A, _TRI_B, _TRI_C = TORSO_TRIANGLE
