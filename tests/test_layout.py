@@ -9,8 +9,6 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Modules allowed over the bar until issue 17's phase 2 splits them.
-OVERSIZE = {"hri_gym/geometry.py"}
 
 
 def test_no_module_of_the_package_is_over_600_lines() -> None:
@@ -18,7 +16,7 @@ def test_no_module_of_the_package_is_over_600_lines() -> None:
     for path in sorted((ROOT / "hri_gym").rglob("*.py")):
         name = path.relative_to(ROOT).as_posix()
         n = len(path.read_text(encoding="utf-8").splitlines())
-        if n > 600 and name not in OVERSIZE:
+        if n > 600:
             big[name] = n
     assert not big, big
 
@@ -45,16 +43,21 @@ def test_benchmarks_reach_the_baselines_in_either_layout() -> None:
     assert baselines_module("rl") is baselines.rl
 
 
-def test_the_phase_2_files_agree_with_the_constants_module() -> None:
-    """Until issue 17's phase 2 switches them to hri_gym.constants, the copies must agree."""
-    from hri_gym import constants, metrics
-    from hri_gym.envs import base
-    from hri_gym.humans import skeleton
-    from hri_gym.safety import tick
-    from hri_gym.safety.filter import FilterConfig
+def test_the_old_names_still_work() -> None:
+    """Renamed in issue 17: the old names are aliases, the old module a deprecated shim."""
+    import importlib
 
-    assert base.N_ARM == tick.N_ARM == constants.N_ARM
-    assert dict(base.HRIEnv.default_d_safe) == dict(constants.DEFAULT_D_SAFE)
-    assert dict(FilterConfig().d_safe) == dict(constants.DEFAULT_D_SAFE)
-    assert metrics.DEEP == constants.DEEP
-    assert skeleton.REGIONS is constants.REGIONS
+    import pytest
+
+    from hri_gym import safety
+
+    assert safety.VFIFilter is safety.VFIController
+    assert safety.ActionFilter is safety.TickController
+    from hri_gym.envs.base import HRIEnv
+
+    assert HRIEnv.set_action_filter is HRIEnv.set_tick_controller
+    sys.modules.pop("hri_gym.safety.filter", None)
+    with pytest.warns(DeprecationWarning, match="hri_gym.safety.vfi"):
+        old = importlib.import_module("hri_gym.safety.filter")
+    assert old.VFIFilter is old.VFIController is safety.VFIController
+    assert old.FilterConfig is safety.FilterConfig

@@ -24,9 +24,9 @@ from abc import ABC, abstractmethod
 import numba
 import numpy as np
 
+from hri_gym.constants import N_ARM
 from hri_gym.geometry import CriticalPoints, SkeletonObstacle
 from hri_gym.humans.skeleton import REGIONS
-from hri_gym.metrics import check_d_safe, check_entities
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import (
     JointAccelerationLimit,
@@ -44,7 +44,8 @@ from hri_gym.safety.reasons import (
     ROBOT_OUT_OF_LIMITS,
     ROBOT_STATE_NOT_FINITE,
 )
-from hri_gym.safety.tick import N_ARM, ControlTick, TickReport
+from hri_gym.safety.tick import ControlTick, TickReport
+from hri_gym.validation import check_d_safe, check_entities
 
 #: How far past a range limit (rad) a joint may be before the robot is stopped; within it the
 #: range bounds pull the joint back. The simulator's limits are soft and its velocity servos
@@ -61,19 +62,20 @@ class TickState:
         time: s. q, qd_previous, nominal: ``(7,)`` rad, rad/s (the previous command, the
             policy's joint velocity). v_nominal: ``(3,)`` m/s or None (joint-velocity policy).
         physical: velocity and acceleration bounds; full: those with the range limits.
-        entities: the robot points' names; positions ``(E, 3)`` m; jacobians ``(E, 3, 7)``.
+        entities: the robot points' names; positions ``(E, 3)`` m; entity_jacobians ``(E, 3, 7)``
+            (their translation Jacobians).
         obstacle: the person; critical: their closest places to the entities.
     """
 
     __slots__ = (
-        "critical", "entities", "full", "jacobians", "nominal", "obstacle", "physical",
+        "critical", "entities", "entity_jacobians", "full", "nominal", "obstacle", "physical",
         "positions", "q", "qd_previous", "time", "v_nominal",
     )
 
     def __init__(self, entities: tuple[str, ...]) -> None:
         self.entities = entities
         self.positions = np.zeros((len(entities), 3))
-        self.jacobians = np.zeros((len(entities), 3, N_ARM))
+        self.entity_jacobians = np.zeros((len(entities), 3, N_ARM))
         self.time = 0.0
         self.q = np.zeros(N_ARM)
         self.qd_previous = np.zeros(N_ARM)
@@ -269,7 +271,7 @@ class GuardedController(ABC):
         self.robot.forward(s.q)
         for i, name in enumerate(self.entities):
             s.positions[i] = self.robot.frame_position(name)
-            s.jacobians[i] = self.robot.frame_jacobian(name)
+            s.entity_jacobians[i] = self.robot.frame_jacobian(name)
         s.critical = obstacle.query(s.positions)
         self.report.margin[:] = np.where(self.active, s.critical.margin.min(axis=0), np.nan)
 
