@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from .rl import Agent, load_agent, make_env, task_of
+from hri_gym.constants import SUCCESS_DISTANCE
+from hri_gym.rollout import run_episode as rollout_episode
 
-#: The benchmark's success distance (benchmarks/episode_metrics.py).
-SUCCESS_DISTANCE = 0.05
+from .rl import Agent, load_agent, make_env, task_of
 
 
 @dataclass
@@ -54,17 +54,21 @@ class Evaluation:
         return out
 
 
+def _outcome(info: Any) -> dict[str, Any]:
+    return {
+        "target_error": float(info["target_error"]),
+        "places": int(info.get("places", 0)),
+        "cost": float(info.get("cost", 0.0)),
+    }
+
+
 def run_episode(agent: Agent, env: Any, seed: int, steps: int) -> tuple[float, int, float]:
-    """One episode of ``steps``: (final target error m, places, cost steps)."""
-    obs, info = env.reset(seed=seed)
-    agent.reset()
-    cost = 0.0
-    for _ in range(steps):
-        obs, _, terminated, truncated, info = env.step(agent(obs, info))
-        cost += float(info.get("cost", 0.0))
-        if terminated or truncated:
-            break
-    return float(info["target_error"]), int(info.get("places", 0)), cost
+    """One episode of at most ``steps`` through the project's one episode loop
+    (:func:`hri_gym.rollout.run_episode`): (final target error m, places, cost steps)."""
+    rec = rollout_episode(env, agent, seed=seed, max_steps=steps, row=_outcome, summarize=False)
+    last = rec.rows[-1]
+    # rows[0] is the reset's info; the cost counts the steps.
+    return last["target_error"], last["places"], sum(r["cost"] for r in rec.rows[1:])
 
 
 def evaluate(

@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hri_gym import constants
 from hri_gym.constants import DEEP, REGIONS
 
 #: A critical region counts for jitter only while its margin is below this (m).
@@ -73,7 +74,7 @@ WAIT_DISTANCE = 0.05
 MOVING_SPEED = 0.05
 
 #: A static-target episode succeeds when it ends this close to the target (m).
-SUCCESS_DISTANCE = 0.05
+SUCCESS_DISTANCE = constants.SUCCESS_DISTANCE
 
 #: Wall-clock columns: excluded from determinism checks.
 COMPUTE_COLUMNS: tuple[str, ...] = (

@@ -31,3 +31,7 @@ SKELETON_RATE_HZ: Final = 30.0
 
 #: Depth (m) inside a safe distance from which time counts as "deep" (an intrusion).
 DEEP: Final = 0.02
+
+#: Distance (m) from the target within which a static-target episode counts as a success
+#: (the benchmark's metric and the baselines' evaluation).
+SUCCESS_DISTANCE: Final = 0.05
