@@ -30,3 +30,5 @@ _.log_message  # tests/test_datasets.py
 _.do_GET
 sleep_job  # tests/hostile/slow_jobs.py
 CALM_S  # tests/hostile/test_stream_flood.py: named for the reader
+# pytest reads a module's marks by this name.
+pytestmark  # tests/test_env_fused.py

@@ -68,3 +68,20 @@ def test_pose_region_distances_non_finite_pose_falls_back() -> None:
     got = pose_region_distances(points, pose)
     np.testing.assert_array_equal(got, SkeletonObstacle(pose).region_distances(points))
     assert np.isnan(got[:, 2]).all()
+
+
+def test_part_states_match_reference() -> None:
+    env = gym.make("hri_gym/StaticTarget-v0")
+    body = env.unwrapped.body
+    rng = np.random.default_rng(4)
+    for i in range(3000):
+        pose = rng.normal(0.0, 0.5, (9, 3)) * (1e-6, 1.0, 10.0)[i % 3]
+        if i % 7 == 0:  # a zero-length segment
+            pose[1] = pose[0]
+        if i % 11 == 0:  # a segment pointing straight down
+            pose[2] = pose[1] - (0.0, 0.0, 0.3)
+        if i % 13 == 0:  # no shoulder line: the torso box's default axes
+            pose[4] = pose[3]
+        for got, expected in zip(body.part_states(pose), body.part_states_reference(pose), strict=True):
+            np.testing.assert_array_equal(got, expected)  # bitwise: the sizes and poses feed the physics
+    env.close()

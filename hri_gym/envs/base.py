@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hri_gym.constants import DEFAULT_D_SAFE, ENTITY_NAMES, N_ARM
-from hri_gym.envs import kernels
+from hri_gym.envs import kernels, native
 from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
 from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.registry import make_human
@@ -60,6 +60,11 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
     orientation_gain = 5.0
     #: Damping (m) of the damped least-squares resolution of Cartesian velocities.
     dls_damping = 0.05
+    #: Whether :meth:`_attitude_goal` stays the same through a policy step (then the ticks
+    #: without a tick controller run fused, in one compiled call; see :meth:`_run_ticks`).
+    attitude_goal_per_step = True
+    #: Run ticks without a tick controller fused (False: always the plain Python tick).
+    fused_ticks = True
 
     def __init__(
         self,
@@ -199,6 +204,20 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._robot_geoms = robot_geom_mask(m)
         self._human_geoms = human_geom_mask(m)
         self.body = HumanBody(m)
+        self._fused_args = self._fused_arguments() if self.fused_ticks and native.available() else None
+
+    def _fused_arguments(self) -> tuple[Any, ...]:
+        """What :func:`kernels.run_ticks` takes that stays the same for the env's life."""
+        d = self.data
+        time, ncon, contact = native.data_views(d)
+        fields = native.data_fields()
+        assert fields is not None
+        self._pair = np.zeros(2, dtype=np.int32)
+        self._qd_nominal = np.zeros(N_ARM)
+        return (
+            self.model._address, d._address, time, ncon, contact, fields.contact_geom, fields.contact_size,
+            self._pair,
+        ), (d.mocap_pos, d.mocap_quat, self.body.first, self.body.torso), self._cartesian.scratch
 
     def _set_spaces(self) -> None:
         if self.action_mode == "ee_velocity":
@@ -246,6 +265,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._qd_cmd = np.zeros(N_ARM)
         self._human_frame_index = -1
         self._body_frame = -1
+        self._body_clock_ok = True
         self._contacts: list[tuple[str, str, float]] = []
         self._update_human(0.0)
         mujoco.mj_forward(self.model, self.data)
@@ -276,10 +296,28 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision = False
         contacts: list[tuple[str, str, float]] = []
-        for _ in range(self.n_substeps):
+        fused = self._fused_args is not None and self.tick_controller is None
+        if fused and self.action_mode == "ee_velocity" and not self.attitude_goal_per_step:
+            fused = False
+        done = 0
+        while done < self.n_substeps:
+            if fused:
+                ticks, why = self._run_ticks(motion, self.n_substeps - done)
+                done += ticks
+                if why == kernels.TICKS_CONTACT:
+                    collision = True
+                    contacts = self._human_contacts()
+                    continue
+                if done == self.n_substeps:
+                    break
+                if self._prepare_fused_tick(self.data.time):
+                    continue  # the person's new frame is set up: the kernel runs the tick
+            # The plain tick: with a tick controller (it is Python), where the fused one is
+            # off, or where the person's frames do not follow the clock.
             if self._control_tick(motion):
                 collision = True
                 contacts = self._human_contacts()
+            done += 1
         self._contacts = contacts
         # mj_step leaves the kinematics one integration behind; bring them up to date once.
         mujoco.mj_kinematics(self.model, self.data)
@@ -330,6 +368,24 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             return bool(((robot[:, 0] & human[:, 1]) | (robot[:, 1] & human[:, 0])).any())
         return False
 
+    def _run_ticks(self, motion: np.ndarray, n: int) -> tuple[int, int]:
+        """Up to ``n`` ticks of :meth:`_control_tick` (no tick controller) in one compiled call
+        (:func:`kernels.run_ticks`, which says when it returns early and why)."""
+        assert self._fused_args is not None
+        mj, body, scratch = self._fused_args
+        if not self._body_clock_ok or self._body_frame < 0:
+            return 0, kernels.TICKS_PYTHON
+        b = self.body
+        cartesian = self.action_mode == "ee_velocity"
+        goal = self._attitude_goal() if cartesian else self._ee_rot0
+        ticks, why = kernels.run_ticks(  # type: ignore[call-arg]  # numba dispatcher
+            n, *mj, self._body_frame, self.human.rate_hz, self._human_frame_index, self.human.rate_hz,
+            *b.keyframe_arrays, *body, cartesian, motion, self._ee_site, self._ee_xmat, goal,
+            self.orientation_gain, *scratch, self._qd_nominal, self._qd_cmd, self._qd_max, self._dqd_max,
+            self._ctrl_view, self._robot_geoms, self._human_geoms,
+        )
+        return int(ticks), int(why)
+
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
         """The joint velocity for the end-effector velocity ``v`` (:class:`CartesianResolver`)."""
         return self._cartesian.resolve(
@@ -338,15 +394,39 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
 
     def _update_human(self, t: float) -> None:
         """Pose the person's body for time ``t`` (every control tick)."""
+        w = self._set_body_keys(t)
+        if w is None:
+            self.body.update(self.model, self.data, self.human.positions_at(t))
+        else:
+            self.body.blend(self.data, w)
+
+    def _set_body_keys(self, t: float) -> float | None:
+        """Set the body's key frames for time ``t`` where they change; the blend weight, or
+        None for a source without key frames."""
         keys = self.human.keyframes(t)
         if keys is None:
-            self.body.update(self.model, self.data, self.human.positions_at(t))
-            return
+            return None
         k, a, b, w = keys
         if k != self._body_frame:
             self.body.set_keyframes(self.model, a, b)
             self._body_frame = k
-        self.body.blend(self.data, w)
+            # The fused tick blends by the clock (HumanSource.keyframes' contract): a source
+            # whose frames follow another clock keeps the plain tick for the episode.
+            s = max(t, 0.0) * self.human.rate_hz
+            if k != int(s) or not (w == s - k or np.array_equal(a, b)):
+                self._body_clock_ok = False
+        return w
+
+    def _prepare_fused_tick(self, t: float) -> bool:
+        """What the plain tick does first at ``t`` outside the physics: the person's new key
+        frames and camera frame. Whether the fused tick can then run the tick (False: the
+        plain tick must, e.g. past the end of a clip, where the key frame stops following
+        the clock)."""
+        if self._set_body_keys(t) is None or not self._body_clock_ok:
+            return False
+        if int(t * self.human.rate_hz + 1e-9) != self._human_frame_index:
+            self._refresh_observed_human()
+        return self._body_frame == int(max(t, 0.0) * self.human.rate_hz)
 
     def _refresh_observed_human(self) -> None:
         t = self.data.time

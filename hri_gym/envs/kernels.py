@@ -11,6 +11,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from hri_gym.envs import native
+
 # -- the robot's command limits --------------------------------------------------------------
 
 
@@ -57,3 +59,142 @@ def blend(pos_a, pos_d, quat_a, quat_d, w, mocap_pos, mocap_quat, first, torso):
         row = first + s if s < n_seg else torso
         for c in range(4):
             mocap_quat[row, c] = quat_a[s, c] + w * quat_d[s, c]
+
+
+@numba.njit(cache=True)
+def part_states(  # pragma: no cover - compiled; held to HumanBody.part_states_reference
+    positions, seg_a, seg_b, ends, shoulders, spine, seg_radius, min_half, half_depth, torso_mat, pos, quat, size
+):
+    """``HumanBody.part_states_reference`` into ``pos`` ``(11, 3)``, ``quat`` ``(8, 4)`` and
+    ``size`` ``(8, 3)``, with its rounding: its linear maps have at most two nonzero weights
+    per row (+-1 or 0.5), so each entry is one rounded sum in any order, and the norms sum
+    their squares in numpy's order for these short rows."""
+    n_seg = seg_a.shape[0]
+    for i in range(n_seg):
+        a, b = seg_a[i], seg_b[i]
+        sx = positions[b, 0] - positions[a, 0]
+        sy = positions[b, 1] - positions[a, 1]
+        sz = positions[b, 2] - positions[a, 2]
+        for c in range(3):
+            pos[i, c] = 0.5 * positions[a, c] + 0.5 * positions[b, c]
+        length = np.sqrt(sx * sx + sy * sy + sz * sz)
+        q0, q1, q2 = length + sz, -sy, sx
+        norm = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)  # the fourth entry is 0
+        if norm < 1e-9:  # a segment pointing straight down, or of zero length
+            q0, q1, q2, norm = 0.0, 1.0, 0.0, 1.0
+        quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3] = q0 / norm, q1 / norm, q2 / norm, 0.0 / norm
+        size[i, 0] = seg_radius[i]
+        size[i, 1] = max(0.5 * length, min_half)
+        size[i, 2] = 0.0
+    for i in range(ends.shape[0]):
+        for c in range(3):
+            pos[n_seg + i, c] = positions[ends[i], c]
+    # The torso box: x along the shoulders, z up the spine (made orthogonal to x), y = z x x.
+    lx = positions[shoulders[1], 0] - positions[shoulders[0], 0]
+    ly = positions[shoulders[1], 1] - positions[shoulders[0], 1]
+    lz = positions[shoulders[1], 2] - positions[shoulders[0], 2]
+    ux = positions[spine[1], 0] - positions[spine[0], 0]
+    uy = positions[spine[1], 1] - positions[spine[0], 1]
+    uz = positions[spine[1], 2] - positions[spine[0], 2]
+    width = np.sqrt(lx * lx + ly * ly + lz * lz)
+    if width > 1e-9:
+        lx, ly, lz = lx / width, ly / width, lz / width
+    else:
+        lx, ly, lz = 0.0, 1.0, 0.0
+    along = ux * lx + uy * ly + uz * lz
+    ux, uy, uz = ux - along * lx, uy - along * ly, uz - along * lz
+    height = np.sqrt(ux * ux + uy * uy + uz * uz)
+    if height > 1e-9:
+        ux, uy, uz = ux / height, uy / height, uz / height
+    else:
+        ux, uy, uz = 0.0, 0.0, 1.0
+    yx, yy, yz = uy * lz - uz * ly, uz * lx - ux * lz, ux * ly - uy * lx
+    m = torso_mat
+    m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8] = lx, yx, ux, ly, yy, uy, lz, yz, uz
+    native.mju_mat2Quat(quat[n_seg:].ctypes.data, m.ctypes.data)
+    size[n_seg, 0] = max(0.5 * width, min_half)
+    size[n_seg, 1] = half_depth
+    size[n_seg, 2] = max(height, min_half)
+
+
+# -- the fused control tick ------------------------------------------------------------------
+
+#: Why :func:`run_ticks` returned: every tick done, the person's key frame or camera frame
+#: changes at the next tick (the env runs that tick in Python), a robot-human contact.
+TICKS_DONE, TICKS_PYTHON, TICKS_CONTACT = 0, 1, 2
+
+
+@numba.njit(cache=True)
+def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by the tests
+    n, m_ptr, d_ptr, time, ncon, contact, contact_geom, contact_size, pair,
+    key_frame, key_rate, seen_frame, seen_rate,
+    pos_a, pos_d, quat_a, quat_d, mocap_pos, mocap_quat, first, torso,
+    cartesian, motion, site, site_xmat, goal, gain, jacp, jacr, jac, rot_err, twist, jjt, damping_eye, sol,
+    qd_nominal, previous, qd_max, dqd_max, ctrl, robot_geoms, human_geoms,
+):
+    """Up to ``n`` control ticks of ``HRIEnv._control_tick`` without a tick controller, in
+    one call: the body blend, the Cartesian resolve (``cartesian``; else ``motion`` is the
+    joint velocity), the command limits into ``previous`` and ``ctrl``, ``mj_step`` and the
+    contact check, with MuJoCo's own C functions (:mod:`hri_gym.envs.native`).
+
+    Returns ``(ticks done, why)``, why one of ``TICKS_*``. Before a tick at which the person's
+    key frame (``key_frame`` at ``key_rate``) or camera frame (``seen_frame`` at
+    ``seen_rate``) would change it stops, undone, so that the env runs it in Python; after a
+    tick with a robot-human contact it stops, so that the env lists the contacts.
+    """
+    for i in range(n):
+        t = time[0]
+        s = max(t, 0.0) * key_rate
+        if int(s) != key_frame or int(t * seen_rate + 1e-9) != seen_frame:
+            return i, TICKS_PYTHON
+        blend(pos_a, pos_d, quat_a, quat_d, s - key_frame, mocap_pos, mocap_quat, first, torso)
+        if cartesian:
+            _resolve(m_ptr, d_ptr, motion, site, site_xmat, goal, gain, jacp, jacr, jac, rot_err, twist, jjt,
+                     damping_eye, sol, qd_nominal)
+        else:
+            qd_nominal[:] = motion
+        limit_command(qd_nominal, previous, qd_max, dqd_max, previous, ctrl)
+        native.mj_step(m_ptr, d_ptr)
+        if ncon[0] > 0 and _human_contact(ncon[0], contact[0], contact_geom, contact_size, pair, robot_geoms, human_geoms):
+            return i + 1, TICKS_CONTACT
+    return n, TICKS_DONE
+
+
+@numba.njit(cache=True)
+def _resolve(  # pragma: no cover - compiled; CartesianResolver.resolve, call for call
+    m_ptr, d_ptr, v, site, site_xmat, goal, gain, jacp, jacr, jac, e, twist, a, damping_eye, sol, qd
+):
+    n_arm = jac.shape[1]
+    native.mj_jacSite(m_ptr, d_ptr, jacp.ctypes.data, jacr.ctypes.data, site)
+    for r in range(3):
+        for c in range(n_arm):
+            jac[r, c] = jacp[r, c]
+            jac[3 + r, c] = jacr[r, c]
+    native.mju_mulMatMatT(e.ctypes.data, site_xmat.ctypes.data, goal.ctypes.data, 3, 3, 3)
+    k = -0.5 * gain
+    for r in range(3):
+        twist[r] = v[r]
+    twist[3] = k * (e[2, 1] - e[1, 2])
+    twist[4] = k * (e[0, 2] - e[2, 0])
+    twist[5] = k * (e[1, 0] - e[0, 1])
+    native.mju_mulMatMatT(a.ctypes.data, jac.ctypes.data, jac.ctypes.data, 6, n_arm, 6)
+    for r in range(6):
+        for c in range(6):
+            a[r, c] += damping_eye[r, c]
+    native.mju_cholFactor(a.ctypes.data, 6, 0.0)
+    native.mju_cholSolve(sol.ctypes.data, a.ctypes.data, twist.ctypes.data, 6)
+    native.mju_mulMatTVec(qd.ctypes.data, jac.ctypes.data, sol.ctypes.data, 6, n_arm)
+
+
+@numba.njit(cache=True)
+def _human_contact(  # pragma: no cover - compiled; the check at the end of _control_tick
+    n, address, geom_offset, size, pair, robot_geoms, human_geoms
+):
+    for c in range(n):
+        native.memcpy(pair.ctypes.data, address + c * size + geom_offset, 8)
+        g0, g1 = pair[0], pair[1]
+        if g0 < 0 or g1 < 0:  # flex contacts name no geom
+            continue
+        if (robot_geoms[g0] and human_geoms[g1]) or (robot_geoms[g1] and human_geoms[g0]):
+            return True
+    return False

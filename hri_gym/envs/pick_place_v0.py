@@ -174,6 +174,9 @@ class PickPlaceEnv(HRIEnv):
     def _initial_configuration(self) -> np.ndarray:
         return self._q_start
 
+    #: The attitude goal follows the gripper at every tick (so Cartesian ticks run in Python).
+    attitude_goal_per_step = False
+
     def _attitude_goal(self) -> np.ndarray:
         # The attitude follows the gripper around the base (see gripper_rotation).
         return gripper_rotation(self.data.site_xpos[self._ee_site], out=self._rot_goal)

@@ -109,15 +109,33 @@ class HumanBody:
         self._to_axis[n_seg, [L_SHOULDER, R_SHOULDER]] = (-1.0, 1.0)
         self._to_axis[n_seg + 1, [TORSO, NECK]] = (-1.0, 1.0)
         self._torso_mat = np.empty(9)
+        self._kernel_maps = (
+            np.array([a for a, _ in SEGMENTS]), np.array([b for _, b in SEGMENTS]),
+            np.array([HEAD, TORSO, L_HAND, R_HAND]), np.array([L_SHOULDER, R_SHOULDER]), np.array([TORSO, NECK]),
+            self._seg_radius,
+        )
+        # set_keyframes' second frame and its part states: the next call's first frame.
+        self._last_b: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         model.geom_aabb[self._seg_geoms, 3:5] = self._seg_radius[:, None]
 
     def part_states(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact part poses and sizes for a skeleton ``(9, 3)``.
+        """Exact part poses and sizes for a skeleton ``(9, 3)`` (in one compiled call,
+        :func:`kernels.part_states`; :meth:`part_states_reference` is the plain version).
 
         Returns:
             ``(11, 3)`` part positions, ``(8, 4)`` quaternions (7 segments then the torso box),
             ``(8, 3)`` geom sizes (7 capsules then the box).
         """
+        n = len(SEGMENTS)
+        pos, quat, size = np.empty((len(self.PARTS), 3)), np.empty((n + 1, 4)), np.empty((n + 1, 3))
+        kernels.part_states(
+            np.ascontiguousarray(positions, dtype=float), *self._kernel_maps, _MIN_HALF, TORSO_HALF_DEPTH,
+            self._torso_mat, pos, quat, size,
+        )
+        return pos, quat, size
+
+    def part_states_reference(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`part_states` in numpy."""
         pos = self._to_position @ positions
         axes = self._to_axis @ positions
         seg = axes[:-2]
@@ -185,13 +203,33 @@ class HumanBody:
         The parts are sized for the larger of the two frames, so between frames the drawn and
         colliding body never falls short of the skeleton.
         """
-        pos_a, quat_a, size_a = self.part_states(a)
+        last = self._last_b
+        if last is not None and np.array_equal(last[0], a):  # the usual step to the next frame
+            pos_a, quat_a, size_a = last[1:]
+        else:
+            pos_a, quat_a, size_a = self.part_states(a)
         pos_b, quat_b, size_b = self.part_states(b)
+        self._last_b = (b.copy(), pos_b, quat_b.copy(), size_b)
         flip = (quat_a * quat_b).sum(axis=1) < 0.0  # same hemisphere for the blend
         quat_b[flip] *= -1.0
         self._pos_a, self._pos_d = pos_a, pos_b - pos_a
         self._quat_a, self._quat_d = quat_a, quat_b - quat_a
         self._set_sizes(model, np.maximum(size_a, size_b))
+
+    @property
+    def first(self) -> int:
+        """The first part's mocap index (the segments, head, torso and hands follow)."""
+        return self._seg.start
+
+    @property
+    def torso(self) -> int:
+        """The torso box's mocap index."""
+        return self._torso
+
+    @property
+    def keyframe_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(pos_a, pos_d, quat_a, quat_d)`` of the current key frames (:func:`kernels.blend`)."""
+        return self._pos_a, self._pos_d, self._quat_a, self._quat_d
 
     def blend(self, data: mujoco.MjData, w: float) -> None:
         """Pose the parts a fraction ``w`` in [0, 1] of the way between the key frames.

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from hri_gym.humans.skeleton import N_JOINTS, HumanPose
-from hri_gym.humans.source import HumanSource
+from hri_gym.humans.source import ArrayHuman, HumanSource
 
 
 @dataclass(frozen=True)
@@ -147,6 +147,9 @@ class PerceivedHuman(HumanSource):
         )
         self.rate_hz = source.rate_hz
         self._seed = 0
+        # observe() is a function of the capture index for a replayed source: keep the last.
+        self._replayed = isinstance(source, ArrayHuman)
+        self._last_seen: tuple[int, HumanPose] | None = None
 
     @property
     def duration(self) -> float | None:
@@ -155,6 +158,7 @@ class PerceivedHuman(HumanSource):
     def reset(self, seed: int | None = None) -> None:
         self.source.reset(seed)
         self._seed = 0 if seed is None else int(seed)
+        self._last_seen = None
 
     def pose(self, t: float) -> HumanPose:
         return self.source.pose(t)
@@ -192,6 +196,16 @@ class PerceivedHuman(HumanSource):
 
     def observe(self, t: float) -> HumanPose:
         k = max(math.floor((float(t) - self.model.latency) * self.rate_hz + 1e-9), 0)
+        last = self._last_seen
+        if last is not None and last[0] == k:
+            return last[1]
+        pose = self._observe_capture(k)
+        if self._replayed:
+            self._last_seen = (k, pose)
+        return pose
+
+    def _observe_capture(self, k: int) -> HumanPose:
+        """What the camera delivers at capture ``k`` (the latest delivered frame)."""
         # Walk back to the latest delivered frame (frame 0 always arrives).
         while not self._delivered(k):
             k -= 1

@@ -128,6 +128,7 @@ class ArrayHuman(HumanSource):
         self._valid = valid
         self._truth.setflags(write=False)
         self._valid.setflags(write=False)
+        self._last_seen: tuple[int, HumanPose] | None = None  # observe()'s last frame
 
     @property
     def n_frames(self) -> int:
@@ -183,5 +184,10 @@ class ArrayHuman(HumanSource):
 
     def observe(self, t: float) -> HumanPose:
         k = self.frame_index(t)
+        last = self._last_seen
+        if last is not None and last[0] == k:  # the same capture (poses are immutable)
+            return last[1]
         i = self._index(k)
-        return HumanPose(self._truth[i], self._valid[i], time=k / self.rate_hz)
+        pose = HumanPose(self._truth[i], self._valid[i], time=k / self.rate_hz)
+        self._last_seen = (k, pose)
+        return pose

@@ -35,6 +35,13 @@ class CartesianResolver:
         self._jjt = np.zeros((6, 6))
         self._damping_eye = damping**2 * np.eye(6)
 
+    @property
+    def scratch(self) -> tuple[np.ndarray, ...]:
+        """The work arrays, in :func:`hri_gym.envs.kernels.run_ticks`'s order: ``jacp``,
+        ``jacr`` ``(3, nv)``, the arm's ``(6, 7)`` Jacobian, the ``(3, 3)`` attitude error,
+        the ``(6,)`` twist, ``(6, 6)`` ``J J^T``, its damping, the ``(6,)`` solve."""
+        return (self._jacp, self._jacr, self._jac6, self._rot_err, self._twist, self._jjt, self._damping_eye, self._sol)
+
     def resolve(
         self, m: mujoco.MjModel, d: mujoco.MjData, site: int, site_xmat: np.ndarray,
         v: np.ndarray, attitude_goal: np.ndarray, orientation_gain: float,

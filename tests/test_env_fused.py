@@ -1,0 +1,153 @@
+"""The fused control tick (one compiled call for the ticks without a tick controller) gives
+bit for bit what the plain Python tick gives, and says when it cannot run."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import hri_gym  # noqa: F401
+from hri_gym.envs import native
+from hri_gym.envs.static_target_v0 import StaticTargetEnv
+from hri_gym.humans.source import ArrayHuman
+from tests.people import walking_person
+
+pytestmark = pytest.mark.skipif(not native.available(), reason="the fused tick is not available here")
+
+
+def _walk_into_robot() -> ArrayHuman:
+    poses = walking_person(1.5, 0.3, 3.0)
+    poses[..., 2] -= 0.75  # chest at the end-effector's height
+    return ArrayHuman(poses)
+
+
+def _rollout(env: Any, fused: bool, steps: int, seed: int = 3) -> dict[str, Any]:
+    base = env.unwrapped
+    base.fused_ticks = fused
+    if not fused:
+        base._fused_args = None
+    python_ticks = 0
+    plain = base._control_tick
+
+    def counted(motion: np.ndarray) -> bool:
+        nonlocal python_ticks
+        python_ticks += 1
+        return plain(motion)
+
+    base._control_tick = counted
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    observations, contacts, collisions = [obs], [], []
+    for _ in range(steps):
+        action = rng.uniform(-0.5, 0.5, env.action_space.shape) * env.action_space.high
+        obs, _, _, _, info = env.step(action)
+        observations.append(obs)
+        contacts.append(info["contacts"])
+        collisions.append(info["collision"])
+    d = base.data
+    return {
+        "obs": np.array(observations), "contacts": contacts, "collisions": collisions,
+        "state": np.concatenate((d.qpos, d.qvel, d.ctrl, d.mocap_pos.ravel(), d.mocap_quat.ravel())),
+        "sizes": base.model.geom_size.copy(), "python_ticks": python_ticks, "ticks": steps * base.n_substeps,
+    }
+
+
+def _same(a: dict[str, Any], b: dict[str, Any]) -> None:
+    np.testing.assert_array_equal(a["obs"], b["obs"])  # bitwise: both feed the physics
+    np.testing.assert_array_equal(a["state"], b["state"])
+    np.testing.assert_array_equal(a["sizes"], b["sizes"])
+    assert a["contacts"] == b["contacts"]
+    assert a["collisions"] == b["collisions"]
+
+
+def test_probed_fields_read_what_the_bindings_read() -> None:
+    env = StaticTargetEnv(human=_walk_into_robot())
+    env.reset(seed=0)
+    time, ncon, contact = native.data_views(env.data)
+    fields = native.data_fields()
+    assert fields is not None
+    seen_contact = False
+    for _ in range(120):
+        env.step(np.zeros(3))
+        d = env.data
+        assert time[0] == d.time and ncon[0] == d.ncon
+        if d.ncon:
+            seen_contact = True
+            assert int(contact[0]) == d.contact.dist.ctypes.data
+            assert fields.contact_size == d.contact.geom.strides[0]
+    assert seen_contact
+
+
+@pytest.mark.parametrize("mode", ["ee_velocity", "joint_velocity"])
+def test_fused_tick_matches_plain_tick_through_contacts(mode: str) -> None:
+    runs = [_rollout(StaticTargetEnv(human=_walk_into_robot(), action_mode=mode), fused, 120) for fused in (True, False)]
+    _same(*runs)
+    assert any(runs[0]["collisions"]), "the scene must exercise the contact check"
+    # Fused: a plain tick only at the person's new frames (30 Hz against 1 kHz ticks).
+    assert runs[0]["python_ticks"] < 0.1 * runs[0]["ticks"]
+    assert runs[1]["python_ticks"] == runs[1]["ticks"]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "human", "mode"),
+    [
+        ("hri_gym/StaticTarget-v0", "thumm/ObjectInspection/7", "ee_velocity"),
+        ("hri_gym/PickPlace-v0", None, "joint_velocity"),
+        ("hri_gym/PickPlace-v0", None, "ee_velocity"),  # attitude per tick: plain throughout
+    ],
+)
+def test_fused_tick_matches_plain_tick_in_the_registered_envs(env_id: str, human: str | None, mode: str) -> None:
+    kwargs = {"action_mode": mode} | ({"human": human} if human else {})
+    try:
+        runs = [_rollout(gym.make(env_id, **kwargs), fused, 60) for fused in (True, False)]
+    except (FileNotFoundError, KeyError, ValueError) as err:  # a recorded clip not on this machine
+        pytest.skip(f"clip not available: {err}")
+    _same(*runs)
+    if env_id.endswith("PickPlace-v0") and mode == "ee_velocity":
+        assert runs[0]["python_ticks"] == runs[0]["ticks"]
+
+
+class _ShiftedClock(ArrayHuman):
+    """Key frames half a frame late: a source that does not follow the default clock."""
+
+    def keyframes(self, t: float) -> tuple[int, np.ndarray, np.ndarray, float] | None:
+        return super().keyframes(max(t - 0.5 / self.rate_hz, 0.0))
+
+    def positions_at(self, t: float) -> np.ndarray:
+        return super().positions_at(max(t - 0.5 / self.rate_hz, 0.0))
+
+
+def test_a_source_on_another_clock_keeps_the_plain_tick() -> None:
+    runs = [_rollout(StaticTargetEnv(human=_ShiftedClock(walking_person(2.0, 1.0, 2.0))), f, 40) for f in (True, False)]
+    _same(*runs)
+    assert runs[0]["python_ticks"] > 0.5 * runs[0]["ticks"]
+
+
+def test_kernel_contact_check_reads_mujoco_contacts() -> None:
+    env = StaticTargetEnv(human=_walk_into_robot())
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    checked = 0
+    for _ in range(150):
+        env.step(np.zeros(3))
+        mujoco.mj_forward(m, d)
+        if d.ncon:
+            fields = native.data_fields()
+            assert fields is not None
+            from hri_gym.envs.kernels import _human_contact
+
+            _, ncon, contact = native.data_views(d)
+            got = _human_contact(
+                int(ncon[0]), int(contact[0]), fields.contact_geom, fields.contact_size,
+                np.zeros(2, np.int32), env._robot_geoms, env._human_geoms,
+            )
+            g = d.contact.geom
+            expected = bool(((env._robot_geoms[g[:, 0]] & env._human_geoms[g[:, 1]])
+                             | (env._robot_geoms[g[:, 1]] & env._human_geoms[g[:, 0]])).any())
+            assert got == expected
+            checked += 1
+    assert checked
