@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from hri_gym.constants import DEEP, ENTITY_NAMES, REGIONS
@@ -89,9 +90,15 @@ class SafetyMetrics:
             held at this step's pose, so a person walking into a still robot gives 0).
         """
         per_entity, speed, closing = self._distances_and_motion(points, human, time)
-        dist = per_entity.min(axis=0)
-        unsafe = (dist < self._d_safe_arr) & (self._d_safe_arr > 0)
-        cost = float(unsafe.any() or collision)
+        dist = np.empty(len(REGIONS))
+        unsafe = np.empty(len(REGIONS))
+        # The episode's running minimum, steps inside (and deep inside) and worst violation,
+        # in one compiled pass (_accumulate_reference is the plain version).
+        any_unsafe = _accumulate(
+            per_entity, self._d_safe_arr, DEEP, dist, unsafe, self._min, self._unsafe_steps, self._deep_steps,
+            self._max_violation,
+        )
+        cost = float(any_unsafe or collision)
         if time is not None:
             if self._t0 is None:
                 self._t0 = time
@@ -99,29 +106,24 @@ class SafetyMetrics:
                 self._dt = time - self._t_last
             self._t_last = time
         self._steps += 1
-        self._min = np.minimum(self._min, dist)
-        self._unsafe_steps += unsafe
-        self._deep_steps += (dist < self._d_safe_arr - DEEP) & (self._d_safe_arr > 0)
-        self._max_violation = np.maximum(self._max_violation, np.where(self._d_safe_arr > 0, self._d_safe_arr - dist, 0.0))
         self._cost_steps += int(cost)
         self._collision_steps += int(collision)
+        entities = self.entities
         info: dict[str, Any] = {
-            "distance": {r: float(dist[i]) for i, r in enumerate(REGIONS)},
+            "distance": dict(zip(REGIONS, dist.tolist(), strict=True)),
             "distance_per_entity": {
-                e: {r: float(per_entity[k, i]) for i, r in enumerate(REGIONS)}
-                for k, e in enumerate(self.entities)
+                e: dict(zip(REGIONS, row, strict=True)) for e, row in zip(entities, per_entity.tolist(), strict=True)
             },
             "d_safe": dict(self.d_safe),
             "cost": cost,
             "collision": bool(collision),
-            "entity_speed": {e: float(speed[k]) for k, e in enumerate(self.entities)},
+            "entity_speed": dict(zip(entities, speed.tolist(), strict=True)),
             "robot_closing_speed": {
-                e: {r: float(closing[k, i]) for i, r in enumerate(REGIONS)}
-                for k, e in enumerate(self.entities)
+                e: dict(zip(REGIONS, row, strict=True)) for e, row in zip(entities, closing.tolist(), strict=True)
             },
         }
-        for i, r in enumerate(REGIONS):
-            info[f"cost_{r}"] = float(unsafe[i])
+        for r, u in zip(REGIONS, unsafe.tolist(), strict=True):
+            info[f"cost_{r}"] = u
         return info
 
     def _distances_and_motion(
@@ -142,7 +144,8 @@ class SafetyMetrics:
         both = pose_region_distances(np.concatenate((pts, prev)), human)
         per_entity = both[:n]
         dt = time - t_prev
-        speed = np.linalg.norm(pts - prev, axis=1) / dt
+        step = pts - prev
+        speed = np.sqrt((step * step).sum(axis=1)) / dt  # np.linalg.norm(axis=1), without its overhead
         closing = (both[n:] - per_entity) / dt
         return per_entity, speed, closing
 
@@ -158,3 +161,54 @@ class SafetyMetrics:
             cost_rate=self._cost_steps / max(self._steps, 1),
             collision_steps=self._collision_steps,
         )
+
+
+def _accumulate_reference(
+    per_entity: np.ndarray, d_safe: np.ndarray, deep: float, minimum: np.ndarray, unsafe_steps: np.ndarray,
+    deep_steps: np.ndarray, max_violation: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of :meth:`SafetyMetrics.update`'s bookkeeping in numpy (the arrays in place):
+    ``(dist, unsafe)``, the ``(3,)`` closest distance per region and 1.0 where it costs."""
+    dist = per_entity.min(axis=0)
+    guarded = d_safe > 0
+    unsafe = (dist < d_safe) & guarded
+    minimum[:] = np.minimum(minimum, dist)
+    unsafe_steps += unsafe
+    deep_steps += (dist < d_safe - deep) & guarded
+    max_violation[:] = np.maximum(max_violation, np.where(guarded, d_safe - dist, 0.0))
+    return dist, unsafe.astype(float)
+
+
+@numba.njit(cache=True, nogil=True)
+def _accumulate(  # pragma: no cover - compiled; held to _accumulate_reference by the tests
+    per_entity, d_safe, deep, dist, unsafe, minimum, unsafe_steps, deep_steps, max_violation
+):
+    any_unsafe = False
+    for r in range(d_safe.shape[0]):
+        v = per_entity[0, r]
+        for e in range(1, per_entity.shape[0]):
+            v = _minimum(v, per_entity[e, r])
+        dist[r] = v
+        guarded = d_safe[r] > 0
+        inside = v < d_safe[r] and guarded
+        unsafe[r] = 1.0 if inside else 0.0
+        any_unsafe = any_unsafe or inside
+        minimum[r] = _minimum(minimum[r], v)
+        unsafe_steps[r] += 1 if inside else 0
+        deep_steps[r] += 1 if (v < d_safe[r] - deep and guarded) else 0
+        max_violation[r] = _maximum(max_violation[r], d_safe[r] - v if guarded else 0.0)
+    return any_unsafe
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _minimum(a, b):  # pragma: no cover - compiled; np.minimum: NaN wins
+    if a != a or b != b:
+        return np.nan
+    return a if a <= b else b
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _maximum(a, b):  # pragma: no cover - compiled; np.maximum: NaN wins
+    if a != a or b != b:
+        return np.nan
+    return a if a >= b else b

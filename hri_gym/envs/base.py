@@ -266,6 +266,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._human_frame_index = -1
         self._body_frame = -1
         self._body_clock_ok = True
+        self._observed_part: tuple[Any, np.ndarray, np.ndarray] = (None, np.zeros(0), np.zeros(0))
         self._contacts: list[tuple[str, str, float]] = []
         self._update_human(0.0)
         mujoco.mj_forward(self.model, self.data)
@@ -291,7 +292,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             )
         space = self.action_space
         assert isinstance(space, gym.spaces.Box)
-        act = np.clip(act, space.low, space.high)
+        act = np.minimum(np.maximum(act, space.low), space.high)  # np.clip, without its overhead
         self._apply_gripper(act)
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision = False
@@ -451,7 +452,9 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         d = self.data
         ee = d.site_xpos[self._ee_site]
         seen = self._observed
-        human = np.where(seen.valid[:, None], seen.positions, 0.0).ravel()
+        if self._observed_part[0] is not seen:  # a new camera frame (poses are immutable)
+            self._observed_part = (seen, np.where(seen.valid[:, None], seen.positions, 0.0).ravel(), seen.valid.astype(float))
+        _, human, valid = self._observed_part
         age = d.time - seen.time
         return np.concatenate(
             (
@@ -461,16 +464,19 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
                 self.current_target() - ee,
                 self._task_observation(),
                 human,
-                seen.valid.astype(float),
+                valid,
                 (age,),
             )
         )
 
     def _info(self, task_info: dict[str, Any], collision: bool) -> dict[str, Any]:
         self._human_positions = self.human.positions_at(self.data.time)
-        points = np.concatenate(
-            (self.data.site_xpos[self._entity_sites], self.data.xpos[self._entity_bodies])
-        )[self._entity_order]
+        if self._entity_bodies.size:
+            points = np.concatenate(
+                (self.data.site_xpos[self._entity_sites], self.data.xpos[self._entity_bodies])
+            )[self._entity_order]
+        else:  # sites only, in the entities' order
+            points = self.data.site_xpos[self._entity_sites]
         step = self.metrics.update(points, self._human_positions, collision=collision, time=self.time)
         info: dict[str, Any] = {
             "time": self.time,
