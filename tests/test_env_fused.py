@@ -28,8 +28,6 @@ def _walk_into_robot() -> ArrayHuman:
 def _rollout(env: Any, fused: bool, steps: int, seed: int = 3) -> dict[str, Any]:
     base = env.unwrapped
     base.fused_ticks = fused
-    if not fused:
-        base._fused_args = None
     python_ticks = 0
     plain = base._control_tick
 

@@ -63,7 +63,8 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
     #: Whether :meth:`_attitude_goal` stays the same through a policy step (then the ticks
     #: without a tick controller run fused, in one compiled call; see :meth:`_run_ticks`).
     attitude_goal_per_step = True
-    #: Run ticks without a tick controller fused (False: always the plain Python tick).
+    #: Run ticks without a tick controller fused (set False on an env, or the class, for the
+    #: plain Python tick throughout; the two give the same numbers, bit for bit).
     fused_ticks = True
 
     def __init__(
@@ -204,7 +205,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._robot_geoms = robot_geom_mask(m)
         self._human_geoms = human_geom_mask(m)
         self.body = HumanBody(m)
-        self._fused_args = self._fused_arguments() if self.fused_ticks and native.available() else None
+        self._fused_args = self._fused_arguments() if native.available() else None
 
     def _fused_arguments(self) -> tuple[Any, ...]:
         """What :func:`kernels.run_ticks` takes that stays the same for the env's life."""
@@ -297,7 +298,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision = False
         contacts: list[tuple[str, str, float]] = []
-        fused = self._fused_args is not None and self.tick_controller is None
+        fused = self.fused_ticks and self._fused_args is not None and self.tick_controller is None
         if fused and self.action_mode == "ee_velocity" and not self.attitude_goal_per_step:
             fused = False
         done = 0

@@ -101,6 +101,13 @@ def data_fields() -> DataFields | None:
     """The offsets, probed once per process on a small model (None where the probe fails)."""
     if _library() is None:
         return None
+    try:
+        return _probe()
+    except Exception:  # any failure leaves the plain tick, which needs none of this
+        return None
+
+
+def _probe() -> DataFields | None:
     spheres = "".join(f'<geom size="0.1" pos="{0.25 * i} 0 0" condim="3"/>' for i in range(_PROBE_SPHERES))
     m = mujoco.MjModel.from_xml_string(_PROBE_XML.format(spheres=spheres))
     d = mujoco.MjData(m)
