@@ -119,8 +119,9 @@ def part_states(  # pragma: no cover - compiled; held to HumanBody.part_states_r
 
 # -- the fused control tick ------------------------------------------------------------------
 
-#: Why :func:`run_ticks` returned: every tick done, the person's key frame or camera frame
-#: changes at the next tick (the env runs that tick in Python), a robot-human contact.
+#: Why :func:`run_ticks` returned: every tick done; the person's key frame or camera frame
+#: changes at the next tick (the env sets the new frame up in Python, then calls again, or runs
+#: that tick in Python); a robot-human contact (the env lists the contacts).
 TICKS_DONE, TICKS_PYTHON, TICKS_CONTACT = 0, 1, 2
 
 
@@ -137,10 +138,10 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
     joint velocity), the command limits into ``previous`` and ``ctrl``, ``mj_step`` and the
     contact check, with MuJoCo's own C functions (:mod:`hri_gym.envs.native`).
 
-    Returns ``(ticks done, why)``, why one of ``TICKS_*``. Before a tick at which the person's
-    key frame (``key_frame`` at ``key_rate``) or camera frame (``seen_frame`` at
-    ``seen_rate``) would change it stops, undone, so that the env runs it in Python; after a
-    tick with a robot-human contact it stops, so that the env lists the contacts.
+    Returns ``(ticks done, why)``, why one of ``TICKS_*``. It stops before a tick at which the
+    person's key frame (``key_frame`` at ``key_rate``) or camera frame (``seen_frame`` at
+    ``seen_rate``) would change, leaving that tick undone, and after a tick with a
+    robot-human contact.
     """
     for i in range(n):
         t = time[0]
