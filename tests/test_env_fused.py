@@ -149,3 +149,20 @@ def test_kernel_contact_check_reads_mujoco_contacts() -> None:
             assert got == expected
             checked += 1
     assert checked
+
+
+def test_a_deep_copy_steps_its_own_data() -> None:
+    import copy
+
+    env = StaticTargetEnv(human=_walk_into_robot())
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.full(3, 0.1))
+    twin = copy.deepcopy(env)
+    before = env.data.qpos.copy()
+    for _ in range(10):
+        twin.step(np.full(3, 0.2))
+    np.testing.assert_array_equal(env.data.qpos, before)  # the original did not move
+    for _ in range(10):
+        obs, *_ = env.step(np.full(3, 0.2))
+    np.testing.assert_array_equal(twin._observation(), obs)  # and the copy ran the same physics

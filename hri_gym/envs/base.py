@@ -195,16 +195,22 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
                 raise RuntimeError("the Panda's arm joints and actuators must come first in the model")
         self._arm = slice(0, N_ARM)
         self._cartesian = CartesianResolver(m.nv, self.dls_damping)
-        # Views into the MjData buffers (an attribute read makes a new array object each time).
-        d = self.data
-        self._ctrl_view = d.ctrl
-        self._q_arm, self._qd_arm = d.qpos[self._arm], d.qvel[self._arm]
-        self._ee_xmat = d.site_xmat[self._ee_site]
         self._qd_max = self.limits.qd_max.copy()
         self._dqd_max = self.limits.qdd_max * self.control_dt
         self._robot_geoms = robot_geom_mask(m)
         self._human_geoms = human_geom_mask(m)
         self.body = HumanBody(m)
+        self._bind_data()
+
+    def _bind_data(self) -> None:
+        """Views into ``self.data``'s buffers (an attribute read makes a new array object each
+        time) and the fused tick's pointers into it; bound again when the data is another
+        (a deep copy of the env), so that a copy never steps its original's memory."""
+        d = self.data
+        self._data_address = d._address
+        self._ctrl_view = d.ctrl
+        self._q_arm, self._qd_arm = d.qpos[self._arm], d.qvel[self._arm]
+        self._ee_xmat = d.site_xmat[self._ee_site]
         self._fused_args = self._fused_arguments() if native.available() else None
 
     def _fused_arguments(self) -> tuple[Any, ...]:
@@ -291,6 +297,8 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
                 f"action contains NaN or infinite values: {act!r}; the robot was not moved "
                 "(check the policy's output)"
             )
+        if self.data._address != self._data_address:
+            self._bind_data()
         space = self.action_space
         assert isinstance(space, gym.spaces.Box)
         act = np.minimum(np.maximum(act, space.low), space.high)  # np.clip, without its overhead
