@@ -73,7 +73,12 @@ def test_registered_envs_still_make_with_rgb_array_and_none():
 
 
 _CTRL_C_SCRIPT = textwrap.dedent("""
+    import signal
     import sys
+    # What a terminal's Python has: Ctrl-C raises KeyboardInterrupt. A test run started in the
+    # background by a non-interactive shell (nohup ... &) inherits SIGINT ignored (POSIX), and
+    # Python then keeps it ignored; the pool's Ctrl-C path is what is tested, so restore it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     sys.path[:0] = [{root!r}, {here!r}]
     from benchmarks.runner import _execute_pool
     from slow_jobs import sleep_job
