@@ -166,3 +166,14 @@ def test_a_deep_copy_steps_its_own_data() -> None:
     for _ in range(10):
         obs, *_ = env.step(np.full(3, 0.2))
     np.testing.assert_array_equal(twin._observation(), obs)  # and the copy ran the same physics
+
+
+def test_without_the_native_library_the_env_runs_the_plain_code(monkeypatch: pytest.MonkeyPatch) -> None:
+    runs = {}
+    for available in (True, False):
+        monkeypatch.setattr(native, "available", lambda a=available: a)
+        env = StaticTargetEnv(human=_walk_into_robot())
+        assert (env._fused_args is not None) == available
+        runs[available] = _rollout(env, True, 40)
+    _same(runs[True], runs[False])
+    assert runs[False]["python_ticks"] == runs[False]["ticks"]

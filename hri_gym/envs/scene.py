@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from hri_gym.envs import kernels
+from hri_gym.envs import kernels, native
 from hri_gym.humans.skeleton import (
     HEAD,
     L_HAND,
@@ -126,6 +126,8 @@ class HumanBody:
             ``(11, 3)`` part positions, ``(8, 4)`` quaternions (7 segments then the torso box),
             ``(8, 3)`` geom sizes (7 capsules then the box).
         """
+        if not native.available():  # the kernel calls MuJoCo's mju_mat2Quat from compiled code
+            return self.part_states_reference(positions)
         n = len(SEGMENTS)
         pos, quat, size = np.empty((len(self.PARTS), 3)), np.empty((n + 1, 4)), np.empty((n + 1, 3))
         kernels.part_states(
