@@ -8,6 +8,8 @@ kernel does what its reference does, in one compiled call, with the same roundin
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -61,6 +63,31 @@ def blend(pos_a, pos_d, quat_a, quat_d, w, mocap_pos, mocap_quat, first, torso):
             mocap_quat[row, c] = quat_a[s, c] + w * quat_d[s, c]
 
 
+def torso_axes(
+    lx: float, ly: float, lz: float, ux: float, uy: float, uz: float
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float]:
+    """The torso box's axes from the shoulder line ``l`` and the spine ``u`` (m): x along the
+    shoulders, z up the spine made orthogonal to x, y = z x x; returns x, y, z (each unit,
+    world frame) and the shoulder width and spine height. Plain Python, which the numpy
+    reference runs as is and :func:`part_states` compiled (one source for both)."""
+    width = math.sqrt(lx * lx + ly * ly + lz * lz)
+    if width > 1e-9:
+        lx, ly, lz = lx / width, ly / width, lz / width
+    else:
+        lx, ly, lz = 0.0, 1.0, 0.0
+    along = ux * lx + uy * ly + uz * lz
+    ux, uy, uz = ux - along * lx, uy - along * ly, uz - along * lz
+    height = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if height > 1e-9:
+        ux, uy, uz = ux / height, uy / height, uz / height
+    else:
+        ux, uy, uz = 0.0, 0.0, 1.0
+    return lx, ly, lz, uy * lz - uz * ly, uz * lx - ux * lz, ux * ly - uy * lx, ux, uy, uz, width, height
+
+
+_torso_axes_compiled = numba.njit(cache=True, inline="always")(torso_axes)
+
+
 @numba.njit(cache=True)
 def part_states(  # pragma: no cover - compiled; held to HumanBody.part_states_reference
     positions, seg_a, seg_b, ends, shoulders, spine, seg_radius, min_half, half_depth, torso_mat, pos, quat, size
@@ -96,19 +123,7 @@ def part_states(  # pragma: no cover - compiled; held to HumanBody.part_states_r
     ux = positions[spine[1], 0] - positions[spine[0], 0]
     uy = positions[spine[1], 1] - positions[spine[0], 1]
     uz = positions[spine[1], 2] - positions[spine[0], 2]
-    width = np.sqrt(lx * lx + ly * ly + lz * lz)
-    if width > 1e-9:
-        lx, ly, lz = lx / width, ly / width, lz / width
-    else:
-        lx, ly, lz = 0.0, 1.0, 0.0
-    along = ux * lx + uy * ly + uz * lz
-    ux, uy, uz = ux - along * lx, uy - along * ly, uz - along * lz
-    height = np.sqrt(ux * ux + uy * uy + uz * uz)
-    if height > 1e-9:
-        ux, uy, uz = ux / height, uy / height, uz / height
-    else:
-        ux, uy, uz = 0.0, 0.0, 1.0
-    yx, yy, yz = uy * lz - uz * ly, uz * lx - ux * lz, ux * ly - uy * lx
+    lx, ly, lz, yx, yy, yz, ux, uy, uz, width, height = _torso_axes_compiled(lx, ly, lz, ux, uy, uz)
     m = torso_mat
     m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8] = lx, yx, ux, ly, yy, uy, lz, yz, uz
     native.mju_mat2Quat(quat[n_seg:].ctypes.data, m.ctypes.data)

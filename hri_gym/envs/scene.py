@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -159,21 +158,8 @@ class HumanBody:
         return pos, quat, size
 
     def _torso_frame(self, axes: list[list[float]]) -> tuple[np.ndarray, tuple[float, float, float]]:
-        # Box axes: x along the shoulders, z up the spine (made orthogonal to x), y = z cross x.
         (lx, ly, lz), (ux, uy, uz) = axes
-        width = math.sqrt(lx * lx + ly * ly + lz * lz)
-        if width > 1e-9:
-            lx, ly, lz = lx / width, ly / width, lz / width
-        else:
-            lx, ly, lz = 0.0, 1.0, 0.0
-        along = ux * lx + uy * ly + uz * lz
-        ux, uy, uz = ux - along * lx, uy - along * ly, uz - along * lz
-        height = math.sqrt(ux * ux + uy * uy + uz * uz)
-        if height > 1e-9:
-            ux, uy, uz = ux / height, uy / height, uz / height
-        else:
-            ux, uy, uz = 0.0, 0.0, 1.0
-        yx, yy, yz = uy * lz - uz * ly, uz * lx - ux * lz, ux * ly - uy * lx
+        lx, ly, lz, yx, yy, yz, ux, uy, uz, width, height = kernels.torso_axes(lx, ly, lz, ux, uy, uz)
         self._torso_mat[:] = (lx, yx, ux, ly, yy, uy, lz, yz, uz)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, self._torso_mat)

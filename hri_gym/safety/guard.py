@@ -231,14 +231,7 @@ class GuardedController(ABC):
         s.nominal, s.v_nominal = nominal, v_nominal
         if code == _NOMINAL_NOT_FINITE:
             return NOMINAL_NOT_FINITE
-        reason = self.person.reason(s.time)
-        obstacle = self.person.obstacle
-        if reason or obstacle is None:
-            return reason or NO_HUMAN_DATA
-        if obstacle.missing[self.active].any():
-            return HUMAN_JOINTS_MISSING
-        self._locate(obstacle)
-        return ""
+        return self._check_person()
 
     def _check(self, tick: ControlTick, prev: np.ndarray, physical: JointBounds | None = None) -> str:
         """Fill :attr:`state`; the reason to stop, or ""."""
@@ -255,7 +248,12 @@ class GuardedController(ABC):
         s.v_nominal = None if tick.v_nominal is None else np.asarray(tick.v_nominal, dtype=float)
         if not np.isfinite(s.nominal).all() or (s.v_nominal is not None and not np.isfinite(s.v_nominal).all()):
             return NOMINAL_NOT_FINITE
-        reason = self.person.reason(s.time)
+        return self._check_person()
+
+    def _check_person(self) -> str:
+        """The state's last check (after the robot's and the nominal's): a trusted person with
+        every guarded joint, then their closest places (:meth:`_locate`); the reason, or ""."""
+        reason = self.person.reason(self.state.time)
         obstacle = self.person.obstacle
         if reason or obstacle is None:
             return reason or NO_HUMAN_DATA
