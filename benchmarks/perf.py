@@ -85,13 +85,25 @@ def make_scene(predictor: str | None, control_hz: float = 1000.0) -> Any:
 class EnvTiming:
     tick_us: float  # median env.step time / control ticks per step
     ticks: int
-    mj_step_us: float  # bare mj_step of the same model and state (NaN unless asked)
+    mj_step_us: float  # bare mj_step of the same model and states, timed between the env's steps
     stopped_share: float  # filter ticks that stopped (0 without a filter)
 
+    @property
+    def ratio(self) -> float:
+        """The env tick over its paired bare ``mj_step``."""
+        return self.tick_us / self.mj_step_us
 
-def time_env(predictor: str | None, seconds: float, bare_steps: int = 0) -> EnvTiming:
-    """Per-tick time of ``env.step`` with the person near, and (``bare_steps`` > 0) of bare
-    ``mj_step`` calls on a copy of the env's model and data at the end."""
+
+def time_env(predictor: str | None, seconds: float, block: int = 10) -> EnvTiming:
+    """Per-tick time of ``env.step`` with the person near, paired with bare ``mj_step``.
+
+    The env steps in blocks of ``block`` policy steps; after each, its state is copied to a
+    second ``MjData`` and as many bare ``mj_step`` calls as the block's control ticks are timed
+    from it. The two medians see the same states and the same moment of the machine, so their
+    ratio holds on a VM whose speed drifts by 2x within a minute (timing them a minute apart
+    did not). Blocks, not single steps, keep each side's data in cache as it is when it runs
+    alone.
+    """
     import mujoco
 
     from hri_gym.policies import GoToTarget
@@ -102,35 +114,32 @@ def time_env(predictor: str | None, seconds: float, bare_steps: int = 0) -> EnvT
     obs, info = env.reset(seed=0)
     while base.time < NEAR_FROM_S:
         obs, _, _, _, info = env.step(policy(obs, info))
-    n = max(round(seconds / base.dt), 3)
-    walls = np.empty(n)
+    blocks = max(round(seconds / base.dt / block), 3)
+    m, d = base.model, mujoco.MjData(base.model)
+    walls, bare = np.empty(blocks), np.empty(blocks)
     stopped = ticks = 0
-    perf = time.perf_counter
-    for k in range(n):
-        action = policy(obs, info)
-        t0 = perf()
-        obs, _, _, _, info = env.step(action)
-        walls[k] = perf() - t0
-        sf = info.get("safety_filter")
-        if sf:
-            stopped += sf["stopped_ticks"]
-            ticks += sf["ticks"]
-    mj_us = float("nan")
-    if bare_steps:
-        m = base.model
-        d = mujoco.MjData(m)
-        mujoco.mj_copyData(d, m, base.data)
-        step = mujoco.mj_step
-        blocks = np.empty(max(bare_steps // 100, 1))
-        for b in range(blocks.size):
+    perf, step = time.perf_counter, mujoco.mj_step
+    for k in range(blocks):
+        wall = 0.0
+        for _ in range(block):
+            action = policy(obs, info)
             t0 = perf()
-            for _ in range(100):
-                step(m, d)
-            blocks[b] = (perf() - t0) / 100
-        mj_us = 1e6 * float(np.median(blocks))
+            obs, _, _, _, info = env.step(action)
+            wall += perf() - t0
+            sf = info.get("safety_filter")
+            if sf:
+                stopped += sf["stopped_ticks"]
+                ticks += sf["ticks"]
+        walls[k] = wall
+        mujoco.mj_copyData(d, m, base.data)
+        t0 = perf()
+        for _ in range(block * base.n_substeps):
+            step(m, d)
+        bare[k] = perf() - t0
     env.close()
-    return EnvTiming(1e6 * float(np.median(walls)) / base.n_substeps, n * base.n_substeps, mj_us,
-                     stopped / ticks if ticks else 0.0)
+    per_tick = 1e6 / (block * base.n_substeps)
+    return EnvTiming(per_tick * float(np.median(walls)), blocks * block * base.n_substeps,
+                     per_tick * float(np.median(bare)), stopped / ticks if ticks else 0.0)
 
 
 # -- geometry, QP, filter, predictor ------------------------------------------------------------
@@ -338,18 +347,17 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
         "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan"),
         "default_solver": FilterConfig().solver,
     }
-    bare = time_env(None, 3.0 * scale, bare_steps=int(5000 * scale))
+    bare = time_env(None, 6.0 * scale)
     r["mj_step_us"] = bare.mj_step_us
-    r["env_tick_us"] = bare.tick_us
-    cv = time_env("constant", 2.0 * scale)
-    r["env_tick_filter_cv_us"] = cv.tick_us
-    r["env_tick_filter_cv_stopped"] = cv.stopped_share
-    learned = time_env("learned", 2.0 * scale)
-    r["env_tick_filter_learned_us"] = learned.tick_us
-    r["env_tick_filter_learned_stopped"] = learned.stopped_share
-    for key in ("env_tick", "env_tick_filter_cv", "env_tick_filter_learned"):
-        r[f"{key}_vs_mj_step"] = r[f"{key}_us"] / r["mj_step_us"]
-        r[f"rtf_{key.removeprefix('env_tick').strip('_') or 'no_filter'}"] = 1e3 / r[f"{key}_us"]
+    runs = {"env_tick": bare, "env_tick_filter_cv": time_env("constant", 2.0 * scale),
+            "env_tick_filter_learned": time_env("learned", 2.0 * scale)}
+    for key, run in runs.items():
+        r[f"{key}_us"] = run.tick_us
+        r[f"{key}_paired_mj_step_us"] = run.mj_step_us
+        r[f"{key}_vs_mj_step"] = run.ratio  # against the bare steps timed beside it
+        r[f"rtf_{key.removeprefix('env_tick').strip('_') or 'no_filter'}"] = 1e3 / run.tick_us
+        if key != "env_tick":
+            r[f"{key}_stopped"] = run.stopped_share
     r["rtf_mj_step"] = 1e3 / r["mj_step_us"]
     r["geometry_query_us"] = time_geometry(int(3000 * scale))
     problems = filter_problems(int(2000 * scale))
@@ -399,7 +407,8 @@ def table(r: dict[str, Any]) -> list[str]:
 
     def tick(label: str, key: str, rtf: str, ratio_key: str | None = None) -> None:
         us = r[key]
-        ratio = f"{us / mj:.2f}x"
+        # An env tick's ratio is to the bare steps timed beside it (time_env), not to the row above.
+        ratio = f"{r[ratio_key] if ratio_key else us / mj:.2f}x"
         rows.append((label, f"{us:.1f} us", ratio, f"{r[rtf]:.1f}x", _bar(r, ratio_key or "")))
 
     tick("bare `mujoco.mj_step` (the env's model)", "mj_step_us", "rtf_mj_step")

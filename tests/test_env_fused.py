@@ -109,6 +109,15 @@ def test_fused_tick_matches_plain_tick_in_the_registered_envs(env_id: str, human
         assert runs[0]["python_ticks"] == runs[0]["ticks"]
 
 
+def test_past_the_end_of_a_clip_the_fused_tick_holds_the_last_frame() -> None:
+    clip = walking_person(1.5, 0.6, 0.5)  # 0.5 s: the 60 steps run 0.7 s past its end
+    assert len(clip) / 30.0 < 0.5 * 60 * 0.02
+    runs = [_rollout(StaticTargetEnv(human=ArrayHuman(clip)), fused, 60) for fused in (True, False)]
+    _same(*runs)
+    # A plain tick only at the camera's new frames, the held stretch included.
+    assert runs[0]["python_ticks"] < 0.1 * runs[0]["ticks"]
+
+
 class _ShiftedClock(ArrayHuman):
     """Key frames half a frame late: a source that does not follow the default clock."""
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -84,4 +85,29 @@ def test_part_states_match_reference() -> None:
             pose[4] = pose[3]
         for got, expected in zip(body.part_states(pose), body.part_states_reference(pose), strict=True):
             np.testing.assert_array_equal(got, expected)  # bitwise: the sizes and poses feed the physics
+    env.close()
+
+
+def test_set_keyframes_matches_reference() -> None:
+    """The compiled key-frame set-up gives the reference's blend arrays and geom sizes, bit for
+    bit, on the usual step to the next frame (a reuses the last b) and on a jump."""
+    env = gym.make("hri_gym/StaticTarget-v0")
+    m = env.unwrapped.model
+    body = env.unwrapped.body
+    ref_model = copy.deepcopy(m)  # the reference writes its own model's sizes
+    ref_body = copy.deepcopy(body)
+    rng = np.random.default_rng(5)
+    frames = rng.normal(0.0, 0.4, (60, 9, 3))
+    frames[7, 1] = frames[7, 0]  # a zero-length segment
+    frames[9, 2] = frames[9, 1] - (0.0, 0.0, 0.3)  # pointing straight down
+    frames[11] = -frames[10]  # far from its neighbour: flipped quaternions
+    for k in range(len(frames) - 1):
+        j = k + 1 if k % 9 else int(rng.integers(0, len(frames)))  # mostly the next frame, sometimes a jump
+        a, b = frames[k], frames[j]
+        body.set_keyframes(m, a, b)
+        ref_body.set_keyframes_reference(ref_model, a, b)
+        for got, expected in zip(body.keyframe_arrays, ref_body.keyframe_arrays, strict=True):
+            np.testing.assert_array_equal(got, expected)  # bitwise: they feed the physics
+        for name in ("geom_size", "geom_rbound", "geom_aabb"):
+            np.testing.assert_array_equal(getattr(m, name), getattr(ref_model, name))
     env.close()

@@ -273,6 +273,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._human_frame_index = -1
         self._body_frame = -1
         self._body_clock_ok = True
+        self._body_held = False
         self._observed_part: tuple[Any, np.ndarray, np.ndarray] = (None, np.zeros(0), np.zeros(0))
         self._contacts: list[tuple[str, str, float]] = []
         self._update_human(0.0)
@@ -388,8 +389,10 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         b = self.body
         cartesian = self.action_mode == "ee_velocity"
         goal = self._attitude_goal() if cartesian else self._ee_rot0
+        # A held last frame blends at weight 0 whatever the clock says (key rate 0: frame 0).
+        key_frame, key_rate = (0, 0.0) if self._body_held else (self._body_frame, self.human.rate_hz)
         ticks, why = kernels.run_ticks(  # type: ignore[call-arg]  # numba dispatcher
-            n, *mj, self._body_frame, self.human.rate_hz, self._human_frame_index, self.human.rate_hz,
+            n, *mj, key_frame, key_rate, self._human_frame_index, self.human.rate_hz,
             *b.keyframe_arrays, *body, cartesian, motion, self._ee_site, self._ee_xmat, goal,
             self.orientation_gain, *scratch, self._qd_nominal, self._qd_cmd, self._qd_max, self._dqd_max,
             self._ctrl_view, self._robot_geoms, self._human_geoms,
@@ -417,13 +420,15 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         if keys is None:
             return None
         k, a, b, w = keys
+        s = max(t, 0.0) * self.human.rate_hz
+        # Past the end of a clip the source holds its last frame: the blend no longer moves.
+        self._body_held = k != int(s) and w == 0.0 and np.array_equal(a, b)
         if k != self._body_frame:
             self.body.set_keyframes(self.model, a, b)
             self._body_frame = k
             # The fused tick blends by the clock (HumanSource.keyframes' contract): a source
             # whose frames follow another clock keeps the plain tick for the episode.
-            s = max(t, 0.0) * self.human.rate_hz
-            if k != int(s) or not (w == s - k or np.array_equal(a, b)):
+            if not self._body_held and (k != int(s) or not (w == s - k or np.array_equal(a, b))):
                 self._body_clock_ok = False
         return w
 
@@ -436,7 +441,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             return False
         if int(t * self.human.rate_hz + 1e-9) != self._human_frame_index:
             self._refresh_observed_human()
-        return self._body_frame == int(max(t, 0.0) * self.human.rate_hz)
+        return self._body_held or self._body_frame == int(max(t, 0.0) * self.human.rate_hz)
 
     def _refresh_observed_human(self) -> None:
         t = self.data.time

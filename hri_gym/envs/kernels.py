@@ -132,6 +132,52 @@ def part_states(  # pragma: no cover - compiled; held to HumanBody.part_states_r
     size[n_seg, 2] = max(height, min_half)
 
 
+@numba.njit(cache=True)
+def keyframes(  # pragma: no cover - compiled; held to HumanBody.set_keyframes_reference
+    a, b, reuse, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders, spine, seg_radius, min_half,
+    half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d, geom_size, geom_rbound, geom_aabb, g0, torso_geom,
+):
+    """``HumanBody.set_keyframes_reference`` in one call: the part states of frames ``a`` and
+    ``b`` (``a``'s taken from the previous call's ``b`` where ``reuse`` and ``a`` equals
+    ``last_b``), the blend's start and difference arrays, and the geom sizes, bounding spheres
+    and boxes for the larger of the two frames. ``last_b``, ``pos_b``, ``quat_b`` and
+    ``size_b`` carry ``b`` and its (not flipped) states to the next call."""
+    same = reuse
+    for j in range(a.shape[0]):
+        for c in range(3):
+            same = same and a[j, c] == last_b[j, c]  # NaN never equals: np.array_equal
+    if same:
+        pos_a[:], quat_a[:], size_a[:] = pos_b, quat_b, size_b
+    else:
+        part_states(a, seg_a, seg_b, ends, shoulders, spine, seg_radius, min_half, half_depth, torso_mat, pos_a,
+                    quat_a, size_a)
+    part_states(b, seg_a, seg_b, ends, shoulders, spine, seg_radius, min_half, half_depth, torso_mat, pos_b, quat_b,
+                size_b)
+    last_b[:] = b
+    for p in range(pos_a.shape[0]):
+        for c in range(3):
+            pos_d[p, c] = pos_b[p, c] - pos_a[p, c]
+    for s in range(quat_a.shape[0]):
+        dot = quat_a[s, 0] * quat_b[s, 0] + quat_a[s, 1] * quat_b[s, 1]
+        dot = dot + quat_a[s, 2] * quat_b[s, 2] + quat_a[s, 3] * quat_b[s, 3]
+        sign = -1.0 if dot < 0.0 else 1.0  # same hemisphere for the blend
+        for c in range(4):
+            quat_d[s, c] = sign * quat_b[s, c] - quat_a[s, c]
+    # MuJoCo culls contacts with the bounding sphere and box: keep them in step with the size.
+    n_seg = seg_a.shape[0]
+    for s in range(n_seg + 1):
+        g = g0 + s if s < n_seg else torso_geom
+        for c in range(3):
+            geom_size[g, c] = max(size_a[s, c], size_b[s, c])
+        if s < n_seg:
+            geom_rbound[g] = geom_size[g, 1] + geom_size[g, 0]
+            geom_aabb[g, 5] = geom_size[g, 1] + geom_size[g, 0]
+        else:
+            x, y, z = geom_size[g, 0], geom_size[g, 1], geom_size[g, 2]
+            geom_rbound[g] = math.sqrt(x * x + y * y + z * z)
+            geom_aabb[g, 3], geom_aabb[g, 4], geom_aabb[g, 5] = x, y, z
+
+
 # -- the fused control tick ------------------------------------------------------------------
 
 #: Why :func:`run_ticks` returned: every tick done; the person's key frame or camera frame

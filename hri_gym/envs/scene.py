@@ -115,6 +115,14 @@ class HumanBody:
         )
         # set_keyframes' second frame and its part states: the next call's first frame.
         self._last_b: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        # The compiled set_keyframes' arrays, written in place: the key frames' part states
+        # (frame b's carried to the next call), the blend's start and difference.
+        n_parts = len(self.PARTS)
+        self._keys_b = (np.zeros((9, 3)), np.empty((n_parts, 3)), np.empty((n_seg + 1, 4)), np.empty((n_seg + 1, 3)))
+        self._keys_a = (np.empty((n_parts, 3)), np.empty((n_seg + 1, 4)), np.empty((n_seg + 1, 3)))
+        self._keys_reuse = False
+        self._pos_a, self._pos_d = np.zeros((n_parts, 3)), np.zeros((n_parts, 3))
+        self._quat_a, self._quat_d = np.zeros((n_seg + 1, 4)), np.zeros((n_seg + 1, 4))
         model.geom_aabb[self._seg_geoms, 3:5] = self._seg_radius[:, None]
 
     def part_states(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -189,8 +197,24 @@ class HumanBody:
         """Prepare :meth:`blend` between two stream frames ``a`` and ``b`` ``(9, 3)``.
 
         The parts are sized for the larger of the two frames, so between frames the drawn and
-        colliding body never falls short of the skeleton.
+        colliding body never falls short of the skeleton. One compiled call
+        (:func:`kernels.keyframes`; :meth:`set_keyframes_reference` is the plain version).
         """
+        if not native.available():  # part_states calls MuJoCo from compiled code
+            self.set_keyframes_reference(model, a, b)
+            return
+        seg, torso = self._seg_geoms.start, self._torso_geom
+        kernels.keyframes(
+            np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), self._keys_reuse,
+            *self._keys_b, *self._kernel_maps, _MIN_HALF, TORSO_HALF_DEPTH, self._torso_mat, *self._keys_a,
+            self._pos_d, self._quat_d, model.geom_size, model.geom_rbound, model.geom_aabb, seg, torso,
+        )
+        self._keys_reuse = True
+        # The blend starts at frame a's states (keyframes wrote them to _keys_a).
+        self._pos_a, self._quat_a = self._keys_a[0], self._keys_a[1]
+
+    def set_keyframes_reference(self, model: mujoco.MjModel, a: np.ndarray, b: np.ndarray) -> None:
+        """:meth:`set_keyframes` in numpy (its state apart from the compiled version's)."""
         last = self._last_b
         if last is not None and np.array_equal(last[0], a):  # the usual step to the next frame
             pos_a, quat_a, size_a = last[1:]
