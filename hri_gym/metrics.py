@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -11,10 +12,24 @@ import numpy as np
 
 from hri_gym.constants import DEEP, ENTITY_NAMES, REGIONS
 from hri_gym.geometry import pose_region_distances
+from hri_gym.geometry.kernels import _pose_distance_kernel
+from hri_gym.geometry.primitives import (
+    _SLOT_A,
+    _SLOT_B,
+    _SLOT_USED,
+    _TORSO_REGION,
+    _TRI_A,
+    _TRI_B,
+    _TRI_C,
+)
+from hri_gym.humans.skeleton import N_JOINTS
 from hri_gym.validation import check_d_safe, check_entities
 
 # DEEP, ENTITY_NAMES and the checks live in hri_gym.constants and hri_gym.validation since issue
 # 17; re-exported for code that imported them from here.
+#: pose_region_distances' tables, in _pose_distance_kernel's order.
+_POSE_TABLES = (_SLOT_A, _SLOT_B, _SLOT_USED, _TRI_A, _TRI_B, _TRI_C, _TORSO_REGION)
+
 __all__ = ["DEEP", "ENTITY_NAMES", "EpisodeSummary", "SafetyMetrics", "check_d_safe", "check_entities"]
 
 
@@ -54,6 +69,9 @@ class SafetyMetrics:
         self.entities = check_entities(entities)
         self.d_safe = {r: float(d_safe[r]) for r in REGIONS}
         self._d_safe_arr = np.array([self.d_safe[r] for r in REGIONS])
+        n, r = len(self.entities), len(REGIONS)
+        # update()'s outputs, written in place each step and read out as lists.
+        self._buffers = (np.empty((n, r)), np.empty((n, r)), np.empty(n), np.empty((n, r)), np.empty(r), np.empty(r))
         self.reset()
 
     def reset(self) -> None:
@@ -89,15 +107,32 @@ class SafetyMetrics:
             m/s: how fast the entity's own motion shrank its distance to the region, the person
             held at this step's pose, so a person walking into a still robot gives 0).
         """
-        per_entity, speed, closing = self._distances_and_motion(points, human, time)
-        dist = np.empty(len(REGIONS))
-        unsafe = np.empty(len(REGIONS))
-        # The episode's running minimum, steps inside (and deep inside) and worst violation,
-        # in one compiled pass (_accumulate_reference is the plain version).
-        any_unsafe = _accumulate(
-            per_entity, self._d_safe_arr, DEEP, dist, unsafe, self._min, self._unsafe_steps, self._deep_steps,
+        pts = np.array(points, dtype=float)  # this step's points, the next step's previous ones
+        n = len(self.entities)
+        if pts.shape != (n, 3):
+            raise ValueError(f"points must have shape ({n}, 3), one row per entity {self.entities}; got {pts.shape}")
+        prev, t_prev = self._prev_points, self._prev_time
+        dt = time - t_prev if time is not None and t_prev is not None else 0.0
+        moved = prev is not None and dt > 0.0
+        self._prev_points, self._prev_time = pts, time
+        h = np.ascontiguousarray(human, dtype=float)
+        if h.shape != (N_JOINTS, 3):
+            raise ValueError(f"human must have shape ({N_JOINTS}, 3); got {h.shape}")
+        per_entity, prev_dist, speed, closing, dist, unsafe = self._buffers  # read out as lists below
+        # Distances, the robot's own motion since the last step, and the episode's running
+        # minimum, steps inside (and deep inside) and worst violation: one compiled pass
+        # (_measure_reference is the plain version); it declines a pose with a lost joint.
+        any_unsafe: bool | int = _measure(
+            pts, pts if prev is None else prev, moved, dt if moved else 1.0, h, *_POSE_TABLES, self._d_safe_arr, DEEP,
+            per_entity, prev_dist, speed, closing, dist, unsafe, self._min, self._unsafe_steps, self._deep_steps,
             self._max_violation,
         )
+        if any_unsafe < 0:  # SkeletonObstacle's missing regions
+            per_entity, speed, closing = _motion_reference(pts, prev, t_prev, time, moved, h)
+            any_unsafe = _accumulate(
+                per_entity, self._d_safe_arr, DEEP, dist, unsafe, self._min, self._unsafe_steps, self._deep_steps,
+                self._max_violation,
+            )
         cost = float(any_unsafe or collision)
         if time is not None:
             if self._t0 is None:
@@ -108,46 +143,19 @@ class SafetyMetrics:
         self._steps += 1
         self._cost_steps += int(cost)
         self._collision_steps += int(collision)
-        entities = self.entities
+        entities = self.entities  # the rows are in its order (shapes checked above)
         info: dict[str, Any] = {
             "distance": dict(zip(REGIONS, dist.tolist(), strict=True)),
-            "distance_per_entity": {
-                e: dict(zip(REGIONS, row, strict=True)) for e, row in zip(entities, per_entity.tolist(), strict=True)
-            },
-            "d_safe": dict(self.d_safe),
+            "distance_per_entity": dict(zip(entities, [dict(zip(REGIONS, row, strict=True)) for row in per_entity.tolist()], strict=True)),
+            "d_safe": self.d_safe.copy(),
             "cost": cost,
             "collision": bool(collision),
             "entity_speed": dict(zip(entities, speed.tolist(), strict=True)),
-            "robot_closing_speed": {
-                e: dict(zip(REGIONS, row, strict=True)) for e, row in zip(entities, closing.tolist(), strict=True)
-            },
+            "robot_closing_speed": dict(zip(entities, [dict(zip(REGIONS, row, strict=True)) for row in closing.tolist()], strict=True)),
         }
         for r, u in zip(REGIONS, unsafe.tolist(), strict=True):
             info[f"cost_{r}"] = u
         return info
-
-    def _distances_and_motion(
-        self, points: np.ndarray, human: np.ndarray, time: float | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(E, 3)`` distances per entity and region, ``(E,)`` entity speeds and ``(E, 3)``
-        robot-caused closing speeds (m/s) since the last call: one compiled pass over this
-        step's points and, for the closing speeds, the previous step's (both against this
-        step's person: only the robot moved)."""
-        pts = np.array(points, dtype=float)
-        n = len(pts)
-        prev, t_prev = self._prev_points, self._prev_time
-        moved = prev is not None and t_prev is not None and time is not None and time > t_prev
-        self._prev_points, self._prev_time = pts, time
-        if not moved:
-            return pose_region_distances(pts, human), np.zeros(n), np.zeros((n, len(REGIONS)))
-        assert prev is not None and t_prev is not None and time is not None
-        both = pose_region_distances(np.concatenate((pts, prev)), human)
-        per_entity = both[:n]
-        dt = time - t_prev
-        step = pts - prev
-        speed = np.sqrt((step * step).sum(axis=1)) / dt  # np.linalg.norm(axis=1), without its overhead
-        closing = (both[n:] - per_entity) / dt
-        return per_entity, speed, closing
 
     def summary(self) -> EpisodeSummary:
         dt = self._dt
@@ -161,6 +169,63 @@ class SafetyMetrics:
             cost_rate=self._cost_steps / max(self._steps, 1),
             collision_steps=self._collision_steps,
         )
+
+
+def _motion_reference(
+    pts: np.ndarray, prev: np.ndarray | None, t_prev: float | None, time: float | None, moved: bool, human: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(E, 3)`` distances per entity and region, ``(E,)`` entity speeds and ``(E, 3)``
+    robot-caused closing speeds (m/s) since the last step, in numpy: this step's points and,
+    for the closing speeds, the previous step's, both against this step's person (only the
+    robot moved). Zero motion where not ``moved``."""
+    n = len(pts)
+    if not moved:
+        return pose_region_distances(pts, human), np.zeros(n), np.zeros((n, len(REGIONS)))
+    assert prev is not None and t_prev is not None and time is not None
+    both = pose_region_distances(np.concatenate((pts, prev)), human)
+    per_entity = both[:n]
+    dt = time - t_prev
+    step = pts - prev
+    speed = np.sqrt((step * step).sum(axis=1)) / dt  # np.linalg.norm(axis=1), without its overhead
+    closing = (both[n:] - per_entity) / dt
+    return per_entity, speed, closing
+
+
+def _measure_reference(
+    pts: np.ndarray, prev: np.ndarray | None, t_prev: float | None, time: float | None, moved: bool, human: np.ndarray,
+    d_safe: np.ndarray, deep: float, minimum: np.ndarray, unsafe_steps: np.ndarray, deep_steps: np.ndarray,
+    max_violation: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_measure` in numpy: ``(per_entity, speed, closing, dist, unsafe)``."""
+    per_entity, speed, closing = _motion_reference(pts, prev, t_prev, time, moved, human)
+    dist, unsafe = _accumulate_reference(per_entity, d_safe, deep, minimum, unsafe_steps, deep_steps, max_violation)
+    return per_entity, speed, closing, dist, unsafe
+
+
+@numba.njit(cache=True, nogil=True)
+def _measure(  # pragma: no cover - compiled; held to _measure_reference by the tests
+    pts, prev, moved, dt, human, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, d_safe, deep,
+    per_entity, prev_dist, speed, closing, dist, unsafe, minimum, unsafe_steps, deep_steps, max_violation,
+):
+    """One step of :meth:`SafetyMetrics.update`: the distances, the robot's own motion (zero
+    where not ``moved``) and the episode bookkeeping; whether any region costs, or -1 (and
+    nothing written) for a pose with a non-finite joint."""
+    for j in range(human.shape[0]):
+        for c in range(3):
+            if not math.isfinite(human[j, c]):
+                return -1
+    _pose_distance_kernel(pts, human, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, per_entity)
+    if moved:
+        _pose_distance_kernel(prev, human, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, prev_dist)
+    for e in range(pts.shape[0]):
+        if moved:
+            sx, sy, sz = pts[e, 0] - prev[e, 0], pts[e, 1] - prev[e, 1], pts[e, 2] - prev[e, 2]
+            speed[e] = math.sqrt(sx * sx + sy * sy + sz * sz) / dt
+        else:
+            speed[e] = 0.0
+        for r in range(per_entity.shape[1]):
+            closing[e, r] = (prev_dist[e, r] - per_entity[e, r]) / dt if moved else 0.0
+    return 1 if _accumulate(per_entity, d_safe, deep, dist, unsafe, minimum, unsafe_steps, deep_steps, max_violation) else 0
 
 
 def _accumulate_reference(

@@ -112,3 +112,16 @@ def test_set_keyframes_matches_reference() -> None:
         for name in ("geom_size", "geom_rbound", "geom_aabb"):
             np.testing.assert_array_equal(getattr(m, name), getattr(ref_model, name))
     env.close()
+
+
+def test_observation_matches_reference() -> None:
+    for env_id in ("hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"):
+        env = gym.make(env_id)
+        base = env.unwrapped
+        obs, _ = env.reset(seed=1)
+        rng = np.random.default_rng(1)
+        for _ in range(40):
+            np.testing.assert_array_equal(obs, base._observation_reference())
+            assert obs.shape == env.observation_space.shape and obs.dtype == env.observation_space.dtype
+            obs, *_ = env.step(rng.uniform(-1.0, 1.0, env.action_space.shape) * env.action_space.high)
+        env.close()

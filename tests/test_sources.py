@@ -127,3 +127,21 @@ def test_make_human_resolves_names_and_sources():
         make_human("no_such_scenario")
     with pytest.raises(ValueError, match="HumanSource"):
         make_human(42)  # type: ignore[arg-type]
+
+
+def test_observed_poses_are_read_only_in_copies_too() -> None:
+    import copy
+    import pickle
+
+    rng = np.random.default_rng(0)
+    mask = rng.random((20, 9)) > 0.2
+    source = ArrayHuman(rng.normal(size=(20, 9, 3)), mask=mask)
+    for human in (source, copy.deepcopy(source), pickle.loads(pickle.dumps(source))):
+        pose = human.observe(0.2)
+        expected = HumanPose(human.frames[6], mask[6], time=0.2)  # the checked constructor
+        np.testing.assert_array_equal(pose.positions, expected.positions)
+        np.testing.assert_array_equal(pose.valid, expected.valid)
+        with pytest.raises(ValueError, match="read-only"):
+            pose.positions[0, 0] = 1.0
+    with pytest.raises(ValueError, match="from_masked"):
+        HumanPose.from_masked(np.zeros((9, 3)), np.ones(9, dtype=bool), 0.0)  # writeable: not masked_readonly's

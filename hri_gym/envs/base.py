@@ -274,7 +274,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._body_frame = -1
         self._body_clock_ok = True
         self._body_held = False
-        self._observed_part: tuple[Any, np.ndarray, np.ndarray] = (None, np.zeros(0), np.zeros(0))
+        self._observed_part: tuple[Any, np.ndarray] = (None, np.zeros(0))
         self._contacts: list[tuple[str, str, float]] = []
         self._update_human(0.0)
         mujoco.mj_forward(self.model, self.data)
@@ -463,13 +463,28 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
     # -- observation and info -------------------------------------------------------------------
 
     def _observation(self) -> np.ndarray:
+        """The observation in one compiled call (:meth:`_observation_reference` is the plain version)."""
+        d = self.data
+        return kernels.observation(
+            d.qpos, self._qpos_idx, d.qvel, self._qvel_idx, d.site_xpos[self._ee_site],
+            np.asarray(self.current_target(), dtype=float), np.asarray(self._task_observation(), dtype=float),
+            self._person_observation(), d.time - self._observed.time,
+        )
+
+    def _person_observation(self) -> np.ndarray:
+        """The camera frame's part of the observation: ``(27,)`` positions (0 where a joint is
+        invalid) then ``(9,)`` valid flags; made once per camera frame (poses are immutable)."""
+        seen = self._observed
+        if self._observed_part[0] is not seen:
+            person = np.concatenate((np.where(seen.valid[:, None], seen.positions, 0.0).ravel(), seen.valid))
+            self._observed_part = (seen, person)
+        return self._observed_part[1]
+
+    def _observation_reference(self) -> np.ndarray:
+        """:meth:`_observation` in numpy."""
         d = self.data
         ee = d.site_xpos[self._ee_site]
         seen = self._observed
-        if self._observed_part[0] is not seen:  # a new camera frame (poses are immutable)
-            self._observed_part = (seen, np.where(seen.valid[:, None], seen.positions, 0.0).ravel(), seen.valid.astype(float))
-        _, human, valid = self._observed_part
-        age = d.time - seen.time
         return np.concatenate(
             (
                 d.qpos[self._qpos_idx],
@@ -477,9 +492,9 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
                 ee,
                 self.current_target() - ee,
                 self._task_observation(),
-                human,
-                valid,
-                (age,),
+                np.where(seen.valid[:, None], seen.positions, 0.0).ravel(),
+                seen.valid.astype(float),
+                (d.time - seen.time,),
             )
         )
 

@@ -178,6 +178,37 @@ def keyframes(  # pragma: no cover - compiled; held to HumanBody.set_keyframes_r
             geom_aabb[g, 3], geom_aabb[g, 4], geom_aabb[g, 5] = x, y, z
 
 
+# -- the observation ---------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True)
+def observation(  # pragma: no cover - compiled; held to HRIEnv._observation_reference by the tests
+    qpos, qpos_idx, qvel, qvel_idx, ee, target, task, person, age
+):
+    """The observation vector (``HRIEnv`` docs the layout): the arm's joint positions and
+    velocities, the end-effector and the target relative to it, the task's own terms, the
+    person's camera frame (positions then valid flags) and its age."""
+    n_q, n_v, n_t, n_p = qpos_idx.shape[0], qvel_idx.shape[0], task.shape[0], person.shape[0]
+    out = np.empty(n_q + n_v + 6 + n_t + n_p + 1)
+    for i in range(n_q):
+        out[i] = qpos[qpos_idx[i]]
+    k = n_q
+    for i in range(n_v):
+        out[k + i] = qvel[qvel_idx[i]]
+    k += n_v
+    for c in range(3):
+        out[k + c] = ee[c]
+        out[k + 3 + c] = target[c] - ee[c]
+    k += 6
+    for i in range(n_t):
+        out[k + i] = task[i]
+    k += n_t
+    for i in range(n_p):
+        out[k + i] = person[i]
+    out[k + n_p] = age
+    return out
+
+
 # -- the fused control tick ------------------------------------------------------------------
 
 #: Why :func:`run_ticks` returned: every tick done; the person's key frame or camera frame

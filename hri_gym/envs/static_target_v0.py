@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
@@ -93,5 +94,6 @@ class StaticTargetEnv(HRIEnv):
         pass
 
     def _task_update(self) -> tuple[float, bool, dict[str, Any]]:
-        error = float(np.linalg.norm(self.target - self.data.site_xpos[self._ee_site]))
+        e = self.target - self.data.site_xpos[self._ee_site]
+        error = math.sqrt(e.dot(e))  # np.linalg.norm's own arithmetic, without its overhead
         return -error, False, {"target_error": error}

@@ -121,6 +121,21 @@ class HumanPose:
         object.__setattr__(self, "time", float(self.time))
         object.__setattr__(self, "camera_covered", bool(self.camera_covered))
 
+    @classmethod
+    def from_masked(
+        cls, positions: np.ndarray, valid: np.ndarray, time: float, camera_covered: bool = False
+    ) -> HumanPose:
+        """A pose from arrays that :func:`masked_readonly` made (read-only, invalid joints NaN),
+        shared without the copies and checks: a source that masks its frames once when it gets
+        them hands out a pose per camera frame without redoing them."""
+        if positions.shape != (N_JOINTS, 3) or valid.shape != (N_JOINTS,) or positions.flags.writeable:
+            raise ValueError("from_masked takes masked_readonly's (9, 3) and (9,) read-only arrays")
+        pose = object.__new__(cls)
+        for name, value in (("positions", positions), ("valid", valid), ("time", float(time)),
+                            ("camera_covered", bool(camera_covered))):
+            object.__setattr__(pose, name, value)
+        return pose
+
     @property
     def complete(self) -> bool:
         """True when every joint is valid and the camera is not covered."""

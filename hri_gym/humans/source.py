@@ -9,7 +9,14 @@ import numpy as np
 import numpy.typing as npt
 
 from hri_gym.constants import SKELETON_RATE_HZ
-from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask, check_positions
+from hri_gym.humans.skeleton import (
+    JOINT_NAMES,
+    N_JOINTS,
+    HumanPose,
+    check_mask,
+    check_positions,
+    masked_readonly,
+)
 from hri_gym.validation import positive
 
 
@@ -128,7 +135,15 @@ class ArrayHuman(HumanSource):
         self._valid = valid
         self._truth.setflags(write=False)
         self._valid.setflags(write=False)
+        # What observe() reports, masked once here rather than per camera frame.
+        self._seen, self._seen_valid = masked_readonly(self._truth, self._valid)
         self._last_seen: tuple[int, HumanPose] | None = None  # observe()'s last frame
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        # A copy or unpickled source gets writeable arrays: make its frames read-only again.
+        self.__dict__.update(state)
+        for frames in (self._truth, self._valid, self._seen, self._seen_valid):
+            frames.setflags(write=False)
 
     @property
     def n_frames(self) -> int:
@@ -170,9 +185,11 @@ class ArrayHuman(HumanSource):
         s = max(t, 0.0) * self.rate_hz
         k = int(s)
         w = s - k
-        a = self._truth[self._index(k)]
-        b = self._truth[self._index(k + 1)]
-        return a + w * (b - a)
+        n = self._truth.shape[0]
+        # _index(k) and _index(k + 1), inline (the env asks every step; k >= 0 here).
+        ia, ib = (k % n, (k + 1) % n) if self.loop else (min(k, n - 1), min(k + 1, n - 1))
+        a = self._truth[ia]
+        return a + w * (self._truth[ib] - a)
 
     def pose(self, t: float) -> HumanPose:
         return HumanPose(self.positions_at(t), time=t)
@@ -188,6 +205,6 @@ class ArrayHuman(HumanSource):
         if last is not None and last[0] == k:  # the same capture (poses are immutable)
             return last[1]
         i = self._index(k)
-        pose = HumanPose(self._truth[i], self._valid[i], time=k / self.rate_hz)
+        pose = HumanPose.from_masked(self._seen[i], self._seen_valid[i], time=k / self.rate_hz)
         self._last_seen = (k, pose)
         return pose
