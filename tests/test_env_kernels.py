@@ -7,6 +7,7 @@ import copy
 import gymnasium as gym
 import mujoco
 import numpy as np
+import pytest
 
 import hri_gym  # noqa: F401
 from hri_gym.envs import kernels
@@ -124,4 +125,27 @@ def test_observation_matches_reference() -> None:
             np.testing.assert_array_equal(obs, base._observation_reference())
             assert obs.shape == env.observation_space.shape and obs.dtype == env.observation_space.dtype
             obs, *_ = env.step(rng.uniform(-1.0, 1.0, env.action_space.shape) * env.action_space.high)
+        env.close()
+
+
+def test_compiled_cartesian_resolve_matches_the_resolver() -> None:
+    """kernels._resolve (the plain tick's and the fused tick's) gives CartesianResolver.resolve's
+    joint velocity bit for bit: the same MuJoCo calls in the same order."""
+    from hri_gym.envs import native
+
+    if not native.available():
+        pytest.skip("MuJoCo's library is not visible to compiled code here")
+    for env_id in ("hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"):
+        env = gym.make(env_id, action_mode="ee_velocity")
+        base = env.unwrapped
+        env.reset(seed=2)
+        rng = np.random.default_rng(2)
+        for _ in range(30):
+            base.data.qpos[:7] = base.robot.q_home + rng.normal(0.0, 0.3, 7)
+            mujoco.mj_forward(base.model, base.data)
+            v = rng.normal(0.0, 0.2, 3)
+            expected = base._cartesian.resolve(
+                base.model, base.data, base._ee_site, base._ee_xmat, v, base._attitude_goal(), base.orientation_gain
+            )
+            np.testing.assert_array_equal(base._resolve_cartesian(v), expected)
         env.close()

@@ -400,10 +400,18 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         return int(ticks), int(why)
 
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
-        """The joint velocity for the end-effector velocity ``v`` (:class:`CartesianResolver`)."""
-        return self._cartesian.resolve(
-            self.model, self.data, self._ee_site, self._ee_xmat, v, self._attitude_goal(), self.orientation_gain
-        )
+        """The joint velocity for the end-effector velocity ``v`` (:class:`CartesianResolver`;
+        compiled where MuJoCo's library is visible to compiled code: the same calls in the
+        same order, which the fused-tick tests hold to the bit)."""
+        if self._fused_args is None:
+            return self._cartesian.resolve(
+                self.model, self.data, self._ee_site, self._ee_xmat, v, self._attitude_goal(), self.orientation_gain
+            )
+        mj, _, scratch = self._fused_args
+        qd = np.empty(N_ARM)
+        kernels._resolve(mj[0], mj[1], np.asarray(v, dtype=float), self._ee_site, self._ee_xmat,
+                         self._attitude_goal(), self.orientation_gain, *scratch, qd)
+        return qd
 
     def _update_human(self, t: float) -> None:
         """Pose the person's body for time ``t`` (every control tick)."""
