@@ -410,8 +410,9 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         mj, _, scratch = self._fused_args
         qd = np.empty(N_ARM)
         kernels._resolve(  # type: ignore[call-arg]  # numba dispatcher
-            mj[0], mj[1], np.asarray(v, dtype=float), self._ee_site, self._ee_xmat,
-                         self._attitude_goal(), self.orientation_gain, *scratch, qd)
+            mj[0], mj[1], np.asarray(v, dtype=float), self._ee_site, self._ee_xmat, self._attitude_goal(),
+            self.orientation_gain, *scratch, qd,
+        )
         return qd
 
     def _update_human(self, t: float) -> None:
