@@ -458,7 +458,10 @@ def run_perf(out: Path, quick: bool = False) -> int:
         f"1-min load average at the start {r['load_average_1min']:.2f}; default QP backend {r['default_solver']}",
         "",
         "Scene: StaticTarget-v0, scripted person near (approach_stay_leave, seed 0, from "
-        f"t = {NEAR_FROM_S:g} s), go-to-target nominal, three regions, 1 kHz control.",
+        f"t = {NEAR_FROM_S:g} s), go-to-target nominal, three regions, 1 kHz control. Each env "
+        "tick's ratio is to bare `mj_step` calls timed between its own blocks of steps, from the "
+        "same states (the first row is the no-filter run's); the real-time factor is 1 ms over the "
+        "tick.",
         "",
     ]
     lines = header + table(r)
