@@ -110,6 +110,11 @@ def checkpoint_policies(run: Path, into: Path) -> list[tuple[int, Path]]:
     from .rl import normalizer_path
     from .train import CHECKPOINT
 
+    if not (run / "model.json").is_file():
+        raise SystemExit(
+            f"error: {run} has no model.json: --curve takes the folder of a finished "
+            "`python -m baselines.train --out` run (it writes model.json at the end)"
+        )
     record = (run / "model.json").read_text()
     found = []
     for ckpt in (run / "checkpoints").glob("model_*_steps.zip"):
