@@ -85,13 +85,9 @@ def make_scene(predictor: str | None, control_hz: float = 1000.0) -> Any:
 class EnvTiming:
     tick_us: float  # median env.step time / control ticks per step
     ticks: int
-    mj_step_us: float  # bare mj_step of the same model and states, timed between the env's steps
+    mj_step_us: float  # median bare mj_step of the same model, timed between the env's blocks
     stopped_share: float  # filter ticks that stopped (0 without a filter)
-
-    @property
-    def ratio(self) -> float:
-        """The env tick over its paired bare ``mj_step``."""
-        return self.tick_us / self.mj_step_us
+    ratio: float  # median over the blocks of each block's env time over its paired bare time
 
 
 def time_env(predictor: str | None, seconds: float, block: int = 10) -> EnvTiming:
@@ -99,10 +95,10 @@ def time_env(predictor: str | None, seconds: float, block: int = 10) -> EnvTimin
 
     The env steps in blocks of ``block`` policy steps; after each, its state is copied to a
     second ``MjData`` and as many bare ``mj_step`` calls as the block's control ticks are timed
-    from it. The two medians see the same states and the same moment of the machine, so their
-    ratio holds on a VM whose speed drifts by 2x within a minute (timing them a minute apart
-    did not). Blocks, not single steps, keep each side's data in cache as it is when it runs
-    alone.
+    from it (with the last command held: the physics of the same scene and contacts). The
+    ratio is the median of each block's env time over the bare time beside it, so it holds on
+    a VM whose speed drifts by 2x within a minute (timing the two a minute apart did not).
+    Blocks, not single steps, keep each side's data in cache as it is when it runs alone.
     """
     import mujoco
 
@@ -139,7 +135,8 @@ def time_env(predictor: str | None, seconds: float, block: int = 10) -> EnvTimin
     env.close()
     per_tick = 1e6 / (block * base.n_substeps)
     return EnvTiming(per_tick * float(np.median(walls)), blocks * block * base.n_substeps,
-                     per_tick * float(np.median(bare)), stopped / ticks if ticks else 0.0)
+                     per_tick * float(np.median(bare)), stopped / ticks if ticks else 0.0,
+                     float(np.median(walls / bare)))
 
 
 # -- geometry, QP, filter, predictor ------------------------------------------------------------
@@ -459,9 +456,9 @@ def run_perf(out: Path, quick: bool = False) -> int:
         "",
         "Scene: StaticTarget-v0, scripted person near (approach_stay_leave, seed 0, from "
         f"t = {NEAR_FROM_S:g} s), go-to-target nominal, three regions, 1 kHz control. Each env "
-        "tick's ratio is to bare `mj_step` calls timed between its own blocks of steps, from the "
-        "same states (the first row is the no-filter run's); the real-time factor is 1 ms over the "
-        "tick.",
+        "tick's ratio is the median, over blocks of 10 policy steps, of the block's time over as many "
+        "bare `mj_step` calls timed right after it from the env's state (the first row is the "
+        "no-filter run's bare median); the real-time factor is 1 ms over the tick.",
         "",
     ]
     lines = header + table(r)

@@ -111,13 +111,13 @@ class SafetyMetrics:
         n = len(self.entities)
         if pts.shape != (n, 3):
             raise ValueError(f"points must have shape ({n}, 3), one row per entity {self.entities}; got {pts.shape}")
+        h = np.ascontiguousarray(human, dtype=float)
+        if h.shape != (N_JOINTS, 3):
+            raise ValueError(f"human must have shape ({N_JOINTS}, 3); got {h.shape}")
         prev, t_prev = self._prev_points, self._prev_time
         dt = time - t_prev if time is not None and t_prev is not None else 0.0
         moved = prev is not None and dt > 0.0
         self._prev_points, self._prev_time = pts, time
-        h = np.ascontiguousarray(human, dtype=float)
-        if h.shape != (N_JOINTS, 3):
-            raise ValueError(f"human must have shape ({N_JOINTS}, 3); got {h.shape}")
         per_entity, prev_dist, speed, closing, dist, unsafe = self._buffers  # read out as lists below
         # Distances, the robot's own motion since the last step, and the episode's running
         # minimum, steps inside (and deep inside) and worst violation: one compiled pass

@@ -118,6 +118,31 @@ def test_past_the_end_of_a_clip_the_fused_tick_holds_the_last_frame() -> None:
     assert runs[0]["python_ticks"] < 0.1 * runs[0]["ticks"]
 
 
+class _Stall(ArrayHuman):
+    """Holds frame 15 from 0.5 s to 0.713 s, then follows the clock again: a hold before the
+    end of the motion, which the fused tick must not treat as the end's."""
+
+    def keyframes(self, t: float) -> tuple[int, np.ndarray, np.ndarray, float] | None:
+        if 15 / self.rate_hz <= t < 0.713:
+            frame = self._truth[15]
+            return 15, frame, frame, 0.0
+        return super().keyframes(t)
+
+
+def test_a_hold_before_the_end_keeps_the_body_where_the_plain_tick_puts_it() -> None:
+    bodies = {}
+    for fused in (True, False):
+        env = StaticTargetEnv(human=_Stall(walking_person(1.5, 0.6, 2.0)))
+        env.fused_ticks = fused
+        env.reset(seed=3)
+        rows = []
+        for _ in range(40):
+            env.step(np.zeros(3))
+            rows.append(env.data.mocap_pos.copy())
+        bodies[fused] = np.array(rows)
+    np.testing.assert_array_equal(bodies[True], bodies[False])  # after every step, not only the last
+
+
 class _ShiftedClock(ArrayHuman):
     """Key frames half a frame late: a source that does not follow the default clock."""
 

@@ -77,13 +77,15 @@ def test_measure_matches_reference() -> None:
         prev = pts
 
 
-def test_update_rejects_points_of_the_wrong_shape_and_keeps_its_state() -> None:
+def test_update_rejects_inputs_of_the_wrong_shape_and_keeps_its_state() -> None:
     import pytest
 
     metrics = SafetyMetrics(entities=("ee", "hand"), d_safe=DEFAULT_D_SAFE)
     metrics.update(np.zeros((2, 3)), STANDING, collision=False, time=0.0)
     with pytest.raises(ValueError, match=r"points must have shape \(2, 3\)"):
         metrics.update(np.zeros((3, 3)), STANDING, collision=False, time=0.02)
+    with pytest.raises(ValueError, match=r"human must have shape \(9, 3\)"):
+        metrics.update(np.full((2, 3), 0.5), STANDING[:5], collision=False, time=0.02)
     info = metrics.update(np.full((2, 3), 0.1), STANDING, collision=False, time=0.04)
     assert info["entity_speed"]["ee"] == pytest.approx(np.sqrt(3 * 0.01) / 0.04)  # from the step before the error
 

@@ -136,6 +136,7 @@ def test_observed_poses_are_read_only_in_copies_too() -> None:
     rng = np.random.default_rng(0)
     mask = rng.random((20, 9)) > 0.2
     source = ArrayHuman(rng.normal(size=(20, 9, 3)), mask=mask)
+    source.observe(0.2)  # a cached pose goes into the copies too
     for human in (source, copy.deepcopy(source), pickle.loads(pickle.dumps(source))):
         pose = human.observe(0.2)
         expected = HumanPose(human.frames[6], mask[6], time=0.2)  # the checked constructor

@@ -431,8 +431,13 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             return None
         k, a, b, w = keys
         s = max(t, 0.0) * self.human.rate_hz
-        # Past the end of a clip the source holds its last frame: the blend no longer moves.
-        self._body_held = k != int(s) and w == 0.0 and np.array_equal(a, b)
+        # Past the end of its motion (HumanSource.duration) the source holds its last frame:
+        # the blend no longer moves, whatever the clock. A hold before the end is not one: the
+        # source may come back to the clock within a camera frame.
+        self._body_held = (
+            k != int(s) and w == 0.0 and (end := self.human.duration) is not None and t >= end
+            and np.array_equal(a, b)
+        )
         if k != self._body_frame:
             self.body.set_keyframes(self.model, a, b)
             self._body_frame = k

@@ -140,10 +140,14 @@ class ArrayHuman(HumanSource):
         self._last_seen: tuple[int, HumanPose] | None = None  # observe()'s last frame
 
     def __setstate__(self, state: dict[str, object]) -> None:
-        # A copy or unpickled source gets writeable arrays: make its frames read-only again.
+        # A copy or unpickled source gets writeable arrays: make its frames read-only again,
+        # and forget the cached pose (its arrays are copies too).
         self.__dict__.update(state)
+        if "_seen" not in state:  # pickled before the observed frames were kept
+            self._seen, self._seen_valid = masked_readonly(self._truth, self._valid)
         for frames in (self._truth, self._valid, self._seen, self._seen_valid):
             frames.setflags(write=False)
+        self._last_seen = None
 
     @property
     def n_frames(self) -> int:
