@@ -27,10 +27,10 @@ from hri_gym.validation import check_d_safe, check_entities
 
 # DEEP, ENTITY_NAMES and the checks live in hri_gym.constants and hri_gym.validation since issue
 # 17; re-exported for code that imported them from here.
+__all__ = ["DEEP", "ENTITY_NAMES", "EpisodeSummary", "SafetyMetrics", "check_d_safe", "check_entities"]
+
 #: pose_region_distances' tables, in _pose_distance_kernel's order.
 _POSE_TABLES = (_SLOT_A, _SLOT_B, _SLOT_USED, _TRI_A, _TRI_B, _TRI_C, _TORSO_REGION)
-
-__all__ = ["DEEP", "ENTITY_NAMES", "EpisodeSummary", "SafetyMetrics", "check_d_safe", "check_entities"]
 
 
 @dataclass(frozen=True)
@@ -144,14 +144,16 @@ class SafetyMetrics:
         self._cost_steps += int(cost)
         self._collision_steps += int(collision)
         entities = self.entities  # the rows are in its order (shapes checked above)
+        per_region = [dict(zip(REGIONS, row, strict=True)) for row in per_entity.tolist()]
+        closing_per_region = [dict(zip(REGIONS, row, strict=True)) for row in closing.tolist()]
         info: dict[str, Any] = {
             "distance": dict(zip(REGIONS, dist.tolist(), strict=True)),
-            "distance_per_entity": dict(zip(entities, [dict(zip(REGIONS, row, strict=True)) for row in per_entity.tolist()], strict=True)),
+            "distance_per_entity": dict(zip(entities, per_region, strict=True)),
             "d_safe": self.d_safe.copy(),
             "cost": cost,
             "collision": bool(collision),
             "entity_speed": dict(zip(entities, speed.tolist(), strict=True)),
-            "robot_closing_speed": dict(zip(entities, [dict(zip(REGIONS, row, strict=True)) for row in closing.tolist()], strict=True)),
+            "robot_closing_speed": dict(zip(entities, closing_per_region, strict=True)),
         }
         for r, u in zip(REGIONS, unsafe.tolist(), strict=True):
             info[f"cost_{r}"] = u

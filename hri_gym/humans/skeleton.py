@@ -128,7 +128,8 @@ class HumanPose:
         """A pose from arrays that :func:`masked_readonly` made (read-only, invalid joints NaN),
         shared without the copies and checks: a source that masks its frames once when it gets
         them hands out a pose per camera frame without redoing them."""
-        if positions.shape != (N_JOINTS, 3) or valid.shape != (N_JOINTS,) or positions.flags.writeable:
+        if (positions.shape != (N_JOINTS, 3) or valid.shape != (N_JOINTS,) or positions.flags.writeable
+                or valid.flags.writeable):
             raise ValueError("from_masked takes masked_readonly's (9, 3) and (9,) read-only arrays")
         pose = object.__new__(cls)
         for name, value in (("positions", positions), ("valid", valid), ("time", float(time)),
