@@ -134,15 +134,15 @@ def part_states(  # pragma: no cover - compiled; held to HumanBody.part_states_r
 
 @numba.njit(cache=True)
 def keyframes(  # pragma: no cover - compiled; held to HumanBody.set_keyframes_reference
-    a, b, reuse, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders, spine, seg_radius, min_half,
+    a, b, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders, spine, seg_radius, min_half,
     half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d, geom_size, geom_rbound, geom_aabb, g0, torso_geom,
 ):
     """``HumanBody.set_keyframes_reference`` in one call: the part states of frames ``a`` and
-    ``b`` (``a``'s taken from the previous call's ``b`` where ``reuse`` and ``a`` equals
-    ``last_b``), the blend's start and difference arrays, and the geom sizes, bounding spheres
-    and boxes for the larger of the two frames. ``last_b``, ``pos_b``, ``quat_b`` and
-    ``size_b`` carry ``b`` and its (not flipped) states to the next call."""
-    same = reuse
+    ``b`` (``a``'s taken from the previous call's ``b`` where ``a`` equals ``last_b``; NaN
+    before the first call), the blend's start and difference arrays, and the geom sizes,
+    bounding spheres and boxes for the larger of the two frames. ``last_b``, ``pos_b``,
+    ``quat_b`` and ``size_b`` carry ``b`` and its (not flipped) states to the next call."""
+    same = True
     for j in range(a.shape[0]):
         for c in range(3):
             same = same and a[j, c] == last_b[j, c]  # NaN never equals: np.array_equal

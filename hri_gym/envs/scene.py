@@ -14,6 +14,7 @@ from hri_gym.humans.skeleton import (
     HEAD,
     L_HAND,
     L_SHOULDER,
+    N_JOINTS,
     NECK,
     R_HAND,
     R_SHOULDER,
@@ -116,11 +117,13 @@ class HumanBody:
         # set_keyframes' second frame and its part states: the next call's first frame.
         self._last_b: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         # The compiled set_keyframes' arrays, written in place: the key frames' part states
-        # (frame b's carried to the next call), the blend's start and difference.
+        # (frame b's carried to the next call; its frame NaN before the first, which never
+        # matches), the blend's start and difference.
         n_parts = len(self.PARTS)
-        self._keys_b = (np.zeros((9, 3)), np.empty((n_parts, 3)), np.empty((n_seg + 1, 4)), np.empty((n_seg + 1, 3)))
+        self._keys_b = (
+            np.full((N_JOINTS, 3), np.nan), np.empty((n_parts, 3)), np.empty((n_seg + 1, 4)), np.empty((n_seg + 1, 3)),
+        )
         self._keys_a = (np.empty((n_parts, 3)), np.empty((n_seg + 1, 4)), np.empty((n_seg + 1, 3)))
-        self._keys_reuse = False
         self._pos_a, self._pos_d = np.zeros((n_parts, 3)), np.zeros((n_parts, 3))
         self._quat_a, self._quat_d = np.zeros((n_seg + 1, 4)), np.zeros((n_seg + 1, 4))
         model.geom_aabb[self._seg_geoms, 3:5] = self._seg_radius[:, None]
@@ -205,11 +208,9 @@ class HumanBody:
             return
         seg, torso = self._seg_geoms.start, self._torso_geom
         kernels.keyframes(
-            np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), self._keys_reuse,
-            *self._keys_b, *self._kernel_maps, _MIN_HALF, TORSO_HALF_DEPTH, self._torso_mat, *self._keys_a,
+            np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), *self._keys_b, *self._kernel_maps, _MIN_HALF, TORSO_HALF_DEPTH, self._torso_mat, *self._keys_a,
             self._pos_d, self._quat_d, model.geom_size, model.geom_rbound, model.geom_aabb, seg, torso,
         )
-        self._keys_reuse = True
         # The blend starts at frame a's states (keyframes wrote them to _keys_a).
         self._pos_a, self._quat_a = self._keys_a[0], self._keys_a[1]
 

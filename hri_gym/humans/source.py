@@ -189,11 +189,9 @@ class ArrayHuman(HumanSource):
         s = max(t, 0.0) * self.rate_hz
         k = int(s)
         w = s - k
-        n = self._truth.shape[0]
-        # _index(k) and _index(k + 1), inline (the env asks every step; k >= 0 here).
-        ia, ib = (k % n, (k + 1) % n) if self.loop else (min(k, n - 1), min(k + 1, n - 1))
-        a = self._truth[ia]
-        return a + w * (self._truth[ib] - a)
+        a = self._truth[self._index(k)]
+        b = self._truth[self._index(k + 1)]
+        return a + w * (b - a)
 
     def pose(self, t: float) -> HumanPose:
         return HumanPose(self.positions_at(t), time=t)
