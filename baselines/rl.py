@@ -20,8 +20,10 @@ TASKS: dict[str, str] = {
     "pick_place": "hri_gym/PickPlace-v0",
 }
 #: ``ppo_lag``: PPO-Lagrangian (baselines/lagrangian.py), a PPO model trained on
-#: ``reward - lambda * cost`` with ``lambda`` adapted to a cost limit.
-ALGORITHMS = ("sac", "ppo", "ppo_lag")
+#: ``reward - lambda * cost`` with ``lambda`` adapted to a cost limit. ``ppo_bc``: PPO started
+#: from a policy pre-trained by DAgger on a scripted teacher (baselines/imitation.py), then
+#: fine-tuned on the task's reward.
+ALGORITHMS = ("sac", "ppo", "ppo_lag", "ppo_bc")
 #: ``none``: trained on the bare env (the policy learns unsafely); ``vfi``: trained behind the
 #: VFI filter (constant-velocity prediction), as it will be evaluated.
 REGIMES = ("none", "vfi")
@@ -55,6 +57,11 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
     },
 }
 HYPERPARAMETERS["ppo_lag"] = HYPERPARAMETERS["ppo"]
+# The teacher's steps (approach line, close within 6 mm) need a wider network than 2 x 64 to
+# be imitated; a slower rate and a narrow noise keep the fine-tuning near what was imitated.
+HYPERPARAMETERS["ppo_bc"] = HYPERPARAMETERS["ppo"] | {
+    "learning_rate": 1e-4, "policy_kwargs": {"net_arch": [256, 256], "log_std_init": -2.0},
+}
 #: The filter of the ``vfi`` regime, in training and in evaluation.
 VFI_OPTIONS: dict[str, Any] = {"predictor": "constant_velocity", "k_sigma": 0.0, "eta_d": 1.0, "jacobians": 3}
 
@@ -79,7 +86,7 @@ def algorithm_class(algo: str) -> Any:
         raise ImportError(
             'the RL baselines need stable-baselines3: pip install "hri-gym[rl]"'
         ) from None
-    return {"sac": sb3.SAC, "ppo": sb3.PPO, "ppo_lag": sb3.PPO}[algo]
+    return {"sac": sb3.SAC, "ppo": sb3.PPO, "ppo_lag": sb3.PPO, "ppo_bc": sb3.PPO}[algo]
 
 
 def make_env(task: str, regime: str, seed: int | None = None, **env_options: Any) -> gym.Env:
@@ -210,7 +217,7 @@ def load_agent(path: str | Path, env: gym.Env | None = None, algo: str | None = 
     if algo is None:
         algo = record.get("algo")
     if algo is None:
-        found = re.search(r"(?:^|[-_])(sac|ppo_lag|ppo)(?:[-_.]|$)", path.stem)
+        found = re.search(r"(?:^|[-_])(sac|ppo_lag|ppo_bc|ppo)(?:[-_.]|$)", path.stem)
         if not found:
             raise AgentError(f"{path}: cannot tell the algorithm; pass algo='sac' or 'ppo'")
         algo = found.group(1)

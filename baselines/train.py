@@ -17,7 +17,9 @@ features`` (target and cube relative to the end-effector, computed from the raw 
 the policy acts on the registered env), ``--random-start STEPS`` (episodes begin after a random
 drift), ``--person-curriculum EPISODES`` and ``--human out_of_reach`` (no person near).
 ``--algo ppo_lag`` is PPO-Lagrangian (baselines/lagrangian.py) with ``--cost-limit`` and
-``--lambda-lr``.
+``--lambda-lr``. ``--algo ppo_bc`` first pre-trains the policy by DAgger on the task's scripted
+teacher (baselines/imitation.py; ``--dagger-rounds``, ``--dagger-episodes``, in the same
+training env), then fine-tunes it with PPO for ``--steps``.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from .imitation import DaggerConfig
 from .lagrangian import DEFAULT_COST_LIMIT, DEFAULT_LAMBDA_LR
 from .rl import (
     ALGORITHMS,
@@ -51,7 +54,7 @@ from .rl import (
 from .wrappers import OBSERVATIONS, wrap_for_training
 
 #: Default budgets (env steps): each trains in minutes to a quarter of an hour on one core here.
-DEFAULT_STEPS = {"sac": 60_000, "ppo": 200_000, "ppo_lag": 200_000}
+DEFAULT_STEPS = {"sac": 60_000, "ppo": 200_000, "ppo_lag": 200_000, "ppo_bc": 100_000}
 #: Training runs the control loop (and the filter) at this rate to halve the simulation cost;
 #: the policy acts at 50 Hz either way and is evaluated at the envs' default 1 kHz.
 TRAIN_CONTROL_HZ = 500.0
@@ -87,6 +90,10 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"ppo_lag: episode cost limit, steps inside (default {DEFAULT_COST_LIMIT})")
     p.add_argument("--lambda-lr", type=float, default=DEFAULT_LAMBDA_LR,
                    help=f"ppo_lag: dual learning rate (default {DEFAULT_LAMBDA_LR})")
+    p.add_argument("--dagger-rounds", type=int, default=DaggerConfig.rounds,
+                   help=f"ppo_bc: DAgger rounds after the teacher's own (default {DaggerConfig.rounds})")
+    p.add_argument("--dagger-episodes", type=int, default=DaggerConfig.episodes,
+                   help=f"ppo_bc: episodes per DAgger round (default {DaggerConfig.episodes})")
     return p
 
 
@@ -196,8 +203,11 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     env_options: dict[str, Any] = {"control_hz": hz} | ({"human": args.human} if args.human else {})
     aids = {"observation": args.observation, "random_start": args.random_start,
             "person_curriculum": args.person_curriculum, "episode_steps": args.episode_steps}
+    def make_one() -> Any:
+        return wrap_for_training(make_env(task, regime, **env_options), task, **aids)
+
     venv = make_vec_env(
-        lambda: wrap_for_training(make_env(task, regime, **env_options), task, **aids),
+        make_one,
         n_envs=args.n_envs,
         seed=args.seed,
         vec_env_cls=SubprocVecEnv if args.subproc else DummyVecEnv,
@@ -247,6 +257,7 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     else:
         hp = fit_rollout(hyperparameters(args.algo, steps), steps, args.n_envs)
         model = cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=tb, verbose=0, **hp)
+    imitation = _imitate(args, model, venv, make_one) if args.algo == "ppo_bc" and not (ckpt and args.resume) else None
     done = int(model.num_timesteps)
     stats = _EpisodeStats(args.n_envs)
     t0 = time.perf_counter()
@@ -292,6 +303,7 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
             "updates": len(penalty.multiplier.history),
             "history_last": penalty.multiplier.history[-10:],
         },
+        "imitation": imitation,
         "resumed_from": ckpt[1] if ckpt and args.resume else None,
         "episodes_this_run": stats.episodes,
         "last_episodes_return_mean": float(np.mean(stats.returns)) if stats.returns else None,
@@ -310,6 +322,24 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
         dest.with_suffix(".json").write_text(json.dumps(record, indent=2))
         record["shipped_to"] = str(dest)
     return record
+
+
+def _imitate(args: argparse.Namespace, model: Any, normalizer: Any, make_one: Any) -> dict[str, Any]:
+    """``ppo_bc``: DAgger pre-training of ``model`` on one more env of the training's kind;
+    what it did, for the record (its wall time is not in the run's steps/s)."""
+    from dataclasses import asdict
+
+    from .imitation import dagger
+
+    cfg = DaggerConfig(rounds=args.dagger_rounds, episodes=args.dagger_episodes)
+    env = make_one()
+    try:
+        log = dagger(model, normalizer, env, args.task, cfg, args.seed)
+    finally:
+        env.close()
+    print(f"DAgger: {len(log.rounds)} rounds in {log.wall_s:.0f} s; last round's places "
+          f"{log.rounds[-1]['places_mean']:.2f}", file=sys.stderr)
+    return {"method": "dagger", "config": asdict(cfg), "wall_s": round(log.wall_s, 1), "rounds": log.rounds}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,7 +24,7 @@ changes it: ``noise`` (times the calibrated noise), ``latency`` (s), ``drop_rate
 A condition may also pick the safety ``method`` (``"vfi"``, the default; ``"none"``,
 ``"potential_field"``, ``"separation_monitoring"``, with ``method_options``), its own ``env``,
 ``policy``, ``duration`` and ``quick_duration`` (so one experiment spans both tasks), and an RL
-policy: ``policy = "agent"`` with ``agent`` (``"sac"`` | ``"ppo"`` | ``"ppo_lag"``) and ``trained_with``
+policy: ``policy = "agent"`` with ``agent`` (``"sac"`` | ``"ppo"`` | ``"ppo_lag"`` | ``"ppo_bc"``) and ``trained_with``
 (``"none"`` | ``"vfi"``), the shipped ``baselines/policies/<task>-<agent>-<trained_with>-s<seed>.zip``
 (every policy seed shipped runs every episode seed; the unseeded ``...-<trained_with>.zip`` of
 before when no seeded file is there).
@@ -61,7 +61,7 @@ PERCEPTION_KEYS: dict[str, Any] = {
 }
 POLICIES = ("go_to_target", "pick_place", "agent")
 METHOD_NAMES = ("vfi", "none", "potential_field", "separation_monitoring")
-AGENTS = ("sac", "ppo", "ppo_lag")
+AGENTS = ("sac", "ppo", "ppo_lag", "ppo_bc")
 TRAINED_WITH = ("none", "vfi")
 
 TOP_KEYS = {
@@ -337,7 +337,7 @@ def load_experiment(path: str | Path) -> Experiment:
         conditions.append(Condition(label, settings))
     for cond in conditions:
         if cond.settings.get("policy", data["policy"]) == "agent" and "agent" not in cond.settings:
-            raise ExperimentError(f"{where}: condition {cond.label!r} has policy 'agent' but no 'agent' (sac, ppo or ppo_lag)")
+            raise ExperimentError(f"{where}: condition {cond.label!r} has policy 'agent' but no 'agent' ({', '.join(AGENTS)})")
     if "recorded" in data:
         _check_recorded_table(f"{where} [recorded]", data["recorded"])
     for cond in conditions:

@@ -37,7 +37,9 @@ def _train(tmp_path: Path, *extra: str) -> Path:
 
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_a_few_hundred_steps_train_save_load_and_act(algo: str, tmp_path: Path) -> None:
-    out = _train(tmp_path, "--algo", algo, "--task", "static_target", "--steps", "300")
+    # ppo_bc: one short DAgger round (the default pre-training takes minutes).
+    short = ["--dagger-rounds", "1", "--dagger-episodes", "1", "--episode-steps", "30"] if algo == "ppo_bc" else []
+    out = _train(tmp_path, "--algo", algo, "--task", "static_target", "--steps", "300", *short)
     record = json.loads((out / "model.json").read_text())
     assert record["algo"] == algo and record["steps"] == 300 and record["observation_space"] == [57]
     assert record["command"].startswith("python -m baselines.train")
@@ -46,6 +48,12 @@ def test_a_few_hundred_steps_train_save_load_and_act(algo: str, tmp_path: Path) 
         assert record["lagrangian"]["cost_limit"] == 25.0 and record["lagrangian"]["lambda_final"] >= 0.0
     else:
         assert record["lagrangian"] is None
+    if algo == "ppo_bc":
+        imitation = record["imitation"]
+        assert imitation["method"] == "dagger" and [r["round"] for r in imitation["rounds"]] == [0, 1]
+        assert imitation["rounds"][0]["beta"] == 1.0 and imitation["rounds"][1]["beta"] == 0.0
+    else:
+        assert record["imitation"] is None
     assert list((out / "tb").rglob("events.out.tfevents.*"))  # TensorBoard log
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
     env = gym.make("hri_gym/StaticTarget-v0", control_hz=250)

@@ -1,0 +1,209 @@
+"""Imitation pre-training of an RL policy: DAgger from a scripted teacher of the observation.
+
+PPO and SAC from scratch place no cube in their budgets here (issue 18: 0 cycles after 1M PPO
+steps), because a pick needs a long exact sequence (approach along the gripper's axis, close,
+lift) before the first reward for it. ``--algo ppo_bc`` of ``baselines.train`` starts PPO from
+a policy that has learned the sequence by DAgger (Ross, Gordon & Bagnell 2011) and then
+fine-tunes it on the task's own reward; the task, its reward and its metrics stay as they are.
+
+* The teacher (:class:`PickPlaceTeacher`, :class:`TargetTeacher`) is a function of the raw
+  observation alone, so it can label any state the learner reaches (a phase kept in memory,
+  as in :class:`hri_gym.policies.PickPlaceSequencer`, labels only its own trajectories).
+* Each DAgger round runs the learner (the teacher's action in a share ``beta`` of the steps,
+  falling to 0), labels every visited state with the teacher's action, adds them to the data
+  set and refits the policy's mean action to all of it.
+* The observation normaliser is fitted to the first round's states and then frozen for the
+  rounds (the policy's input must not move while it is fitted); PPO's ``VecNormalize`` goes on
+  from it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hri_gym.envs.pick_place_v0 import approach_direction
+from hri_gym.policies import GoToTarget
+
+from .wrappers import CUBE, EE, TARGET_REL
+
+#: Index of the "gripper holds the cube" flag in PickPlace-v0's observation.
+HOLDING = 24
+#: The teacher's lift above the pick point before the cube counts as carried (m).
+LIFT = np.array((0.0, 0.0, 0.03))
+
+
+class TargetTeacher:
+    """Static target: the go-to-target law on the observation's ``target - ee``."""
+
+    def __init__(self, eta: float = 2.0, max_speed: float = 0.5) -> None:
+        self.law = GoToTarget(eta=eta, max_speed=max_speed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        ee = obs[EE]
+        return self.law.velocity(ee, ee + obs[TARGET_REL])
+
+
+class PickPlaceTeacher:
+    """Pick-and-place from the observation alone: which step of the cycle comes next is read
+    off the state (the target is the cube unless it is carried; the holding flag; where the
+    end-effector is on the approach line), not remembered.
+
+    Away from the approach line it goes to the point ``clearance`` before the target along
+    :func:`~hri_gym.envs.pick_place_v0.approach_direction`; on the line, in to the target;
+    within ``tolerance`` of it, it closes (the cube) or opens (the destination); holding a cube
+    not yet carried, it lifts it. Gripper: +1 closed, -1 open.
+    """
+
+    def __init__(
+        self, clearance: float = 0.08, tolerance: float = 0.006, corridor: float = 0.012, max_speed: float = 0.4,
+    ) -> None:
+        self.clearance, self.tolerance, self.corridor = clearance, tolerance, corridor
+        self.law = GoToTarget(eta=3.0, max_speed=max_speed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        ee = obs[EE]
+        target = ee + obs[TARGET_REL]
+        # Not carried, the target is the cube itself (both from the same state, to rounding).
+        carrying = float(np.linalg.norm(target - obs[CUBE])) > 1e-4
+        approach = approach_direction(target)
+        above = target - self.clearance * approach
+        along = min(max(float(np.dot(ee - above, approach)), 0.0), self.clearance)
+        on_line = float(np.linalg.norm(ee - above - along * approach)) < self.corridor
+        near = float(np.linalg.norm(ee - target)) < self.tolerance
+        goal = target if (near or on_line) else above
+        if carrying:
+            grip = -1.0 if near else 1.0
+        elif obs[HOLDING] > 0.5:
+            goal, grip = target + LIFT, 1.0
+        else:
+            grip = 1.0 if near else -1.0
+        return np.concatenate((self.law.velocity(ee, goal), (grip,)))
+
+
+TEACHERS = {"static_target": TargetTeacher, "pick_place": PickPlaceTeacher}
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """Settings of :func:`dagger`.
+
+    Attributes:
+        rounds: DAgger rounds after the teacher's own (round 0).
+        episodes: episodes per round.
+        beta0: share of steps the teacher acts in round 1, falling linearly to 0 at the last.
+        noise: std of the Gaussian added to the executed velocity in round 0 (m/s), so the
+            teacher's data already show recoveries.
+        epochs: passes over the data set per refit; batch: minibatch size; lr: Adam's rate.
+        gripper_weight: weight of the gripper's squared error against a velocity's (the
+            gripper spans 2, a velocity 1 m/s).
+    """
+
+    rounds: int = 6
+    episodes: int = 10
+    beta0: float = 0.5
+    noise: float = 0.1
+    epochs: int = 15
+    batch: int = 256
+    lr: float = 1e-3
+    gripper_weight: float = 0.25
+
+
+@dataclass
+class DaggerLog:
+    """What each round did: steps added, mean places/final error of its episodes, loss."""
+
+    rounds: list[dict[str, float]] = field(default_factory=list)
+    wall_s: float = 0.0
+
+
+def _rollout(env: Any, act: Any, teacher: Any, episodes: int, beta: float, noise: float,
+             rng: np.random.Generator, seed: int) -> tuple[list[np.ndarray], list[np.ndarray], list[Any]]:
+    """Run ``episodes`` with the learner ``act`` (the teacher in a share ``beta`` of the steps,
+    velocity noise ``noise``); every state with the teacher's label, and each episode's last info."""
+    states, labels, ends = [], [], []
+    low, high = env.action_space.low, env.action_space.high
+    for e in range(episodes):
+        obs, info = env.reset(seed=seed + e)
+        done = False
+        while not done:
+            label = teacher(obs)
+            states.append(np.asarray(obs, dtype=np.float64))
+            labels.append(label)
+            action = label.copy() if rng.random() < beta else np.asarray(act(obs), dtype=float)
+            if noise > 0:
+                action[:3] += rng.normal(0.0, noise, 3)
+            obs, _, terminated, truncated, info = env.step(np.clip(action, low, high))
+            done = terminated or truncated
+        ends.append(info)
+    return states, labels, ends
+
+
+def fit(policy: Any, x: np.ndarray, y: np.ndarray, cfg: DaggerConfig, seed: int) -> float:
+    """Fit a stable-baselines3 actor-critic ``policy``'s mean action to ``y`` on the normalised
+    observations ``x``; the last epoch's mean weighted squared error."""
+    import torch
+
+    xt, yt = torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
+    weight = torch.ones(yt.shape[1])
+    if yt.shape[1] > 3:
+        weight[3:] = cfg.gripper_weight
+    params = [*policy.pi_features_extractor.parameters(), *policy.mlp_extractor.policy_net.parameters(),
+              *policy.action_net.parameters()]
+    opt = torch.optim.Adam(params, lr=cfg.lr)
+    gen = torch.Generator().manual_seed(seed)
+    loss_sum = 0.0
+    for _ in range(cfg.epochs):
+        loss_sum = 0.0
+        for idx in torch.randperm(len(xt), generator=gen).split(cfg.batch):
+            features = policy.extract_features(xt[idx], policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            loss = (((mean - yt[idx]) ** 2) * weight).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            loss_sum += loss.item() * len(idx)
+    return loss_sum / len(xt)
+
+
+def dagger(model: Any, normalizer: Any, env: Any, task: str, cfg: DaggerConfig, seed: int) -> DaggerLog:
+    """Pre-train ``model``'s policy (stable-baselines3 PPO) by DAgger on ``env`` (one env with
+    the training aids, observations as the policy takes them, unnormalised); ``normalizer``:
+    the ``VecNormalize`` the model trains behind, fitted here and then left to PPO."""
+    import torch
+
+    teacher = TEACHERS[task]()
+    rng = np.random.default_rng(seed)
+    policy = model.policy
+    log = DaggerLog()
+    t0 = time.perf_counter()
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        z = normalizer.normalize_obs(np.asarray(obs, dtype=np.float64)[None])
+        with torch.no_grad():
+            features = policy.extract_features(torch.as_tensor(z, dtype=torch.float32), policy.pi_features_extractor)
+            return policy.action_net(policy.mlp_extractor.forward_actor(features))[0].numpy()
+
+    states: list[np.ndarray] = []
+    labels: list[np.ndarray] = []
+    for k in range(cfg.rounds + 1):
+        beta = 1.0 if k == 0 else cfg.beta0 * (cfg.rounds - k) / max(cfg.rounds - 1, 1)
+        s, a, ends = _rollout(env, act, teacher, cfg.episodes, beta, cfg.noise if k == 0 else 0.0, rng,
+                              seed * 10_000 + k * cfg.episodes)
+        states += s
+        labels += a
+        x = np.asarray(states)
+        if k == 0:  # the normaliser of the whole run: fitted once, then frozen for the rounds
+            normalizer.obs_rms.mean, normalizer.obs_rms.var = x.mean(axis=0), x.var(axis=0)
+            normalizer.obs_rms.count = float(len(x))
+        loss = fit(policy, normalizer.normalize_obs(x), np.asarray(labels), cfg, seed + k)
+        log.rounds.append({
+            "round": k, "beta": round(beta, 3), "steps_added": len(s), "data_set": len(x), "loss": loss,
+            "places_mean": float(np.mean([i.get("places", 0) for i in ends])),
+            "target_error_mean": float(np.mean([i.get("target_error", np.nan) for i in ends])),
+        })
+    log.wall_s = time.perf_counter() - t0
+    return log
