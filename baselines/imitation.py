@@ -52,14 +52,20 @@ class PickPlaceTeacher:
     off the state (the target is the cube unless it is carried; the holding flag; where the
     end-effector is on the approach line), not remembered.
 
-    Away from the approach line it goes to the point ``clearance`` before the target along
-    :func:`~hri_gym.envs.pick_place_v0.approach_direction`; on the line, in to the target;
-    within ``tolerance`` of it, it closes (the cube) or opens (the destination); holding a cube
-    not yet carried, it lifts it. Gripper: +1 closed, -1 open.
+    Away from the approach line (further than ``corridor``) it goes to the point ``clearance``
+    before the target along :func:`~hri_gym.envs.pick_place_v0.approach_direction`; on the
+    line, in to the target; within ``tolerance`` of it, it closes (the cube) or opens (the
+    destination); holding a cube not yet carried, it lifts it. Gripper: +1 closed, -1 open.
+
+    The tolerance is twice the sequencer's 6 mm so that an imitation's error stays inside it:
+    imitating a 6 mm teacher, the policy stalled about 8 mm from the destination, holding the
+    cube, where its velocity errors (~1 cm/s) match the teacher's own speed there. The teacher
+    itself places 4 cubes in 20 s at 6 and 12 mm at 250, 500 and 1000 Hz control; at 2 cm it
+    grasps the cube's edge and drops it at 250 Hz (measured).
     """
 
     def __init__(
-        self, clearance: float = 0.08, tolerance: float = 0.006, corridor: float = 0.012, max_speed: float = 0.4,
+        self, clearance: float = 0.08, tolerance: float = 0.012, corridor: float = 0.02, max_speed: float = 0.4,
     ) -> None:
         self.clearance, self.tolerance, self.corridor = clearance, tolerance, corridor
         self.law = GoToTarget(eta=3.0, max_speed=max_speed)
@@ -98,8 +104,7 @@ class DaggerConfig:
         noise: std of the Gaussian added to the executed velocity in round 0 (m/s), so the
             teacher's data already show recoveries.
         epochs: passes over the data set per refit; batch: minibatch size; lr: Adam's rate.
-        gripper_weight: weight of the gripper's squared error against a velocity's (the
-            gripper spans 2, a velocity 1 m/s).
+        gripper_weight: weight of the gripper's squared error against a velocity's.
     """
 
     rounds: int = 6
@@ -109,7 +114,7 @@ class DaggerConfig:
     epochs: int = 15
     batch: int = 256
     lr: float = 1e-3
-    gripper_weight: float = 0.25
+    gripper_weight: float = 1.0
 
 
 @dataclass
@@ -151,9 +156,7 @@ def fit(policy: Any, x: np.ndarray, y: np.ndarray, cfg: DaggerConfig, seed: int)
     weight = torch.ones(yt.shape[1])
     if yt.shape[1] > 3:
         weight[3:] = cfg.gripper_weight
-    params = [*policy.pi_features_extractor.parameters(), *policy.mlp_extractor.policy_net.parameters(),
-              *policy.action_net.parameters()]
-    opt = torch.optim.Adam(params, lr=cfg.lr)
+    opt = torch.optim.Adam(actor_parameters(policy)[:-1], lr=cfg.lr)  # the mean, not the noise
     gen = torch.Generator().manual_seed(seed)
     loss_sum = 0.0
     for _ in range(cfg.epochs):
@@ -207,3 +210,33 @@ def dagger(model: Any, normalizer: Any, env: Any, task: str, cfg: DaggerConfig, 
         })
     log.wall_s = time.perf_counter() - t0
     return log
+
+
+def actor_parameters(policy: Any) -> list[Any]:
+    """The parameters of a stable-baselines3 actor-critic policy's action distribution."""
+    return [*policy.pi_features_extractor.parameters(), *policy.mlp_extractor.policy_net.parameters(),
+            *policy.action_net.parameters(), policy.log_std]
+
+
+def critic_warmup(steps: int) -> Any:
+    """A stable-baselines3 callback that holds the actor fixed for PPO's first ``steps`` env
+    steps, so that the value function, new after imitation, is fitted to the imitated policy
+    before its advantages move that policy (with a random critic PPO's first updates follow
+    noise away from what was imitated)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CriticWarmup(BaseCallback):
+        def _set(self, trainable: bool) -> None:
+            for p in actor_parameters(self.model.policy):
+                p.requires_grad_(trainable)
+
+        def _on_training_start(self) -> None:
+            self._set(self.num_timesteps > steps)
+
+        def _on_rollout_end(self) -> None:
+            self._set(self.num_timesteps > steps)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return CriticWarmup()

@@ -15,7 +15,8 @@ record to ``baselines/policies/<task>-<algo>-<regime>-s<seed>.zip``, where the b
 Training aids (baselines/wrappers.py; they leave the task as it is measured): ``--observation
 features`` (target and cube relative to the end-effector, computed from the raw observation, so
 the policy acts on the registered env), ``--random-start STEPS`` (episodes begin after a random
-drift), ``--person-curriculum EPISODES`` and ``--human out_of_reach`` (no person near).
+drift), ``--person-curriculum EPISODES``, ``--person-absent-share P`` and ``--human out_of_reach``
+(no person near).
 ``--algo ppo_lag`` is PPO-Lagrangian (baselines/lagrangian.py) with ``--cost-limit`` and
 ``--lambda-lr``. ``--algo ppo_bc`` first pre-trains the policy by DAgger on the task's scripted
 teacher (baselines/imitation.py; ``--dagger-rounds``, ``--dagger-episodes``, in the same
@@ -84,6 +85,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="start episodes after up to STEPS steps of random drift (default 0: off)")
     p.add_argument("--person-curriculum", type=int, default=0, metavar="EPISODES",
                    help="person out of reach in a share of episodes falling to 0 over EPISODES per env")
+    p.add_argument("--person-absent-share", type=float, default=0.0, metavar="P",
+                   help="person out of reach in a share P of the episodes throughout (default 0)")
     p.add_argument("--episode-steps", type=int, default=0, metavar="STEPS",
                    help="truncate training episodes after STEPS steps (default 0: the registered limit)")
     p.add_argument("--cost-limit", type=float, default=DEFAULT_COST_LIMIT,
@@ -94,6 +97,8 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"ppo_bc: DAgger rounds after the teacher's own (default {DaggerConfig.rounds})")
     p.add_argument("--dagger-episodes", type=int, default=DaggerConfig.episodes,
                    help=f"ppo_bc: episodes per DAgger round (default {DaggerConfig.episodes})")
+    p.add_argument("--critic-warmup", type=int, default=10_000, metavar="STEPS",
+                   help="ppo_bc: PPO's first STEPS steps fit only the value function (default 10000)")
     return p
 
 
@@ -202,7 +207,8 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     task, regime, hz = args.task, args.regime, args.control_hz
     env_options: dict[str, Any] = {"control_hz": hz} | ({"human": args.human} if args.human else {})
     aids = {"observation": args.observation, "random_start": args.random_start,
-            "person_curriculum": args.person_curriculum, "episode_steps": args.episode_steps}
+            "person_curriculum": args.person_curriculum, "person_absent_share": args.person_absent_share,
+            "episode_steps": args.episode_steps}
     def make_one() -> Any:
         return wrap_for_training(make_env(task, regime, **env_options), task, **aids)
 
@@ -262,6 +268,10 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     stats = _EpisodeStats(args.n_envs)
     t0 = time.perf_counter()
     callbacks = _callbacks(args, out, steps, stats)
+    if imitation is not None:
+        from .imitation import critic_warmup
+
+        callbacks.append(critic_warmup(args.critic_warmup))
     if penalty is not None:
         from .lagrangian import lagrangian_callback
 
@@ -339,7 +349,8 @@ def _imitate(args: argparse.Namespace, model: Any, normalizer: Any, make_one: An
         env.close()
     print(f"DAgger: {len(log.rounds)} rounds in {log.wall_s:.0f} s; last round's places "
           f"{log.rounds[-1]['places_mean']:.2f}", file=sys.stderr)
-    return {"method": "dagger", "config": asdict(cfg), "wall_s": round(log.wall_s, 1), "rounds": log.rounds}
+    return {"method": "dagger", "config": asdict(cfg), "wall_s": round(log.wall_s, 1), "rounds": log.rounds,
+            "critic_warmup_steps": args.critic_warmup}
 
 
 def main(argv: list[str] | None = None) -> int:

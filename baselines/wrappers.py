@@ -103,11 +103,11 @@ class PersonCurriculum(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     """Swap the person for one out of reach in a falling share of the episodes.
 
     In episode ``k`` (counted over this env's resets) the person is out of reach with
-    probability ``max(0, 1 - k / episodes)``: all of them at first, none after ``episodes``.
-    ``episodes=0`` keeps the env's person throughout.
+    probability ``max(floor, 1 - k / episodes)``: all of them at first, a share ``floor`` after
+    ``episodes``. ``episodes=0`` and ``floor=0`` keep the env's person throughout.
     """
 
-    def __init__(self, env: gym.Env, episodes: int, absent: str = "out_of_reach") -> None:
+    def __init__(self, env: gym.Env, episodes: int, absent: str = "out_of_reach", floor: float = 0.0) -> None:
         super().__init__(env)
         from hri_gym.humans.registry import make_human
 
@@ -115,13 +115,15 @@ class PersonCurriculum(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarra
         self._present = base.human  # type: ignore[attr-defined]
         self._absent = make_human(absent, floor_z=-base.table_height)  # type: ignore[attr-defined]
         self.episodes = int(episodes)
+        if not 0.0 <= floor <= 1.0:
+            raise ValueError(f"floor is a probability in [0, 1]; got {floor!r}")
+        self.floor = float(floor)
         self.resets = 0
         self.person_present = True
 
     def absent_probability(self) -> float:
-        if self.episodes <= 0:
-            return 0.0
-        return max(0.0, 1.0 - self.resets / self.episodes)
+        falling = 1.0 - self.resets / self.episodes if self.episodes > 0 else 0.0
+        return max(self.floor, falling)
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         if kwargs.get("seed") is not None:
@@ -143,16 +145,18 @@ def wrap_for_training(
     random_start: int = 0,
     person_curriculum: int = 0,
     episode_steps: int = 0,
+    person_absent_share: float = 0.0,
 ) -> gym.Env:
     """``env`` (from :func:`baselines.rl.make_env`) with the training aids asked for:
-    the person curriculum over ``person_curriculum`` episodes, a random start of up to
+    the person curriculum over ``person_curriculum`` episodes (and out of reach in a share
+    ``person_absent_share`` of the episodes after it, or throughout), a random start of up to
     ``random_start`` steps, episodes truncated after ``episode_steps`` (0: the registered
     limit; shorter episodes give more starts per step, and truncation is not termination, so
     the learner bootstraps through it), and ``observation="features"``."""
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {OBSERVATIONS}; got {observation!r}")
-    if person_curriculum > 0:
-        env = PersonCurriculum(env, person_curriculum)
+    if person_curriculum > 0 or person_absent_share > 0:
+        env = PersonCurriculum(env, person_curriculum, floor=person_absent_share)
     if episode_steps > 0:
         env = gym.wrappers.TimeLimit(env, max_episode_steps=episode_steps)
     if random_start > 0:

@@ -97,3 +97,21 @@ def test_a_dagger_round_labels_the_learners_states_and_freezes_the_normaliser() 
     assert [r["beta"] for r in log.rounds] == [1.0, 0.0]
     assert venv.obs_rms.count == 50.0  # fitted on round 0's states only
     assert log.wall_s > 0
+
+
+def test_the_critic_warmup_holds_the_actor_and_then_lets_it_learn() -> None:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.imitation import actor_parameters, critic_warmup
+
+    venv = DummyVecEnv([lambda: make_env("static_target", "none", control_hz=250.0)])
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=32, batch_size=32, n_epochs=2,
+                policy_kwargs={"net_arch": [16, 16]})
+    actor = [p.detach().clone() for p in actor_parameters(model.policy)]
+    critic = [p.detach().clone() for p in model.policy.value_net.parameters()]
+    model.learn(64, callback=critic_warmup(64))
+    assert all(np.array_equal(a, p.detach()) for a, p in zip(actor, actor_parameters(model.policy), strict=True))
+    assert not all(np.array_equal(c, p.detach()) for c, p in zip(critic, model.policy.value_net.parameters(), strict=True))
+    model.learn(32, callback=critic_warmup(64), reset_num_timesteps=False)  # past the warm-up
+    assert not all(np.array_equal(a, p.detach()) for a, p in zip(actor, actor_parameters(model.policy), strict=True))

@@ -79,6 +79,19 @@ def test_person_curriculum_starts_without_the_person_and_ends_with_them() -> Non
     assert PersonCurriculum(make_env("static_target", "none"), episodes=0).absent_probability() == 0.0
 
 
+def test_person_curriculum_with_a_floor_keeps_that_share_without_the_person() -> None:
+    env = PersonCurriculum(make_env("static_target", "none", control_hz=250.0), episodes=0, floor=0.5)
+    present = []
+    for i in range(40):
+        _, info = env.reset(seed=i) if i == 0 else env.reset()
+        present.append(info["person_present"])
+    assert env.absent_probability() == 0.5 and 10 <= sum(present) <= 30
+    env.episodes, env.resets = 4, 1
+    assert env.absent_probability() == 0.75  # the falling share until it meets the floor
+    with pytest.raises(ValueError, match="floor"):
+        PersonCurriculum(make_env("static_target", "none"), episodes=0, floor=1.5)
+
+
 def test_wrap_for_training_rejects_an_unknown_observation() -> None:
     with pytest.raises(ValueError, match="observation must be one of"):
         wrap_for_training(make_env("static_target", "none"), "static_target", observation="pixels")
