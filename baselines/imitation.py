@@ -53,41 +53,56 @@ class PickPlaceTeacher:
     end-effector is on the approach line), not remembered.
 
     Away from the approach line (further than ``corridor``) it goes to the point ``clearance``
-    before the target along :func:`~hri_gym.envs.pick_place_v0.approach_direction`; on the
-    line, in to the target; within ``tolerance`` of it, it closes (the cube) or opens (the
-    destination); holding a cube not yet carried, it lifts it. Gripper: +1 closed, -1 open.
+    before the target along :func:`~hri_gym.envs.pick_place_v0.approach_direction` (backing
+    out along that direction first where it is within ``clearance`` of the target); on the
+    line, in to the target; within ``grasp_tolerance`` of the cube it closes, and with the cube
+    within ``release_tolerance`` of the destination it opens; holding a cube not yet carried,
+    it lifts it. While carrying, "where it is" is the cube's position, not the hand's: a grasp
+    off the cube's centre must not leave the cube short. Gripper: +1 closed, -1 open.
 
-    The tolerance is twice the sequencer's 6 mm so that an imitation's error stays inside it:
-    imitating a 6 mm teacher, the policy stalled about 8 mm from the destination, holding the
-    cube, where its velocity errors (~1 cm/s) match the teacher's own speed there. The teacher
-    itself places 4 cubes in 20 s at 6 and 12 mm at 250, 500 and 1000 Hz control; at 2 cm it
-    grasps the cube's edge and drops it at 250 Hz (measured).
+    The release tolerance is twice the sequencer's 6 mm so that an imitation's error stays
+    inside it: imitating a 6 mm teacher, the policy stalled about 8 mm from the destination,
+    holding the cube, where its velocity errors (~1 cm/s) match the teacher's own speed there.
+    The grasp keeps 6 mm: closing 12 mm off the cube's centre, the imitation dropped the cube
+    while carrying it. Measured, seeds 0-2 with and without the person: 4 cubes placed in
+    20 s at 250 Hz, 500 Hz (training) and 1 kHz control (evaluation).
     """
 
     def __init__(
-        self, clearance: float = 0.08, tolerance: float = 0.012, corridor: float = 0.02, max_speed: float = 0.4,
+        self, clearance: float = 0.08, grasp_tolerance: float = 0.006, release_tolerance: float = 0.012,
+        corridor: float = 0.02, max_speed: float = 0.4,
     ) -> None:
-        self.clearance, self.tolerance, self.corridor = clearance, tolerance, corridor
+        self.clearance, self.corridor = clearance, corridor
+        self.grasp_tolerance, self.release_tolerance = grasp_tolerance, release_tolerance
         self.law = GoToTarget(eta=3.0, max_speed=max_speed)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        ee = obs[EE]
+        ee, cube = obs[EE], obs[CUBE]
         target = ee + obs[TARGET_REL]
         # Not carried, the target is the cube itself (both from the same state, to rounding).
-        carrying = float(np.linalg.norm(target - obs[CUBE])) > 1e-4
+        carrying = float(np.linalg.norm(target - cube)) > 1e-4
+        # Carried, it is the cube that must reach the destination: the hand moves as the cube
+        # should (a grasp off the cube's centre would otherwise leave the cube short of it).
+        moved = cube if carrying else ee
         approach = approach_direction(target)
         above = target - self.clearance * approach
-        along = min(max(float(np.dot(ee - above, approach)), 0.0), self.clearance)
-        on_line = float(np.linalg.norm(ee - above - along * approach)) < self.corridor
-        near = float(np.linalg.norm(ee - target)) < self.tolerance
-        goal = target if (near or on_line) else above
+        along = min(max(float(np.dot(moved - above, approach)), 0.0), self.clearance)
+        on_line = float(np.linalg.norm(moved - above - along * approach)) < self.corridor
+        tolerance = self.release_tolerance if carrying else self.grasp_tolerance
+        near = float(np.linalg.norm(moved - target)) < tolerance
+        if near or on_line:
+            goal = target
+        elif float(np.linalg.norm(moved - target)) < self.clearance:
+            goal = moved - self.clearance * approach  # back out first: no sweep across the cube
+        else:
+            goal = above
         if carrying:
             grip = -1.0 if near else 1.0
         elif obs[HOLDING] > 0.5:
             goal, grip = target + LIFT, 1.0
         else:
             grip = 1.0 if near else -1.0
-        return np.concatenate((self.law.velocity(ee, goal), (grip,)))
+        return np.concatenate((self.law.velocity(moved, goal), (grip,)))
 
 
 TEACHERS = {"static_target": TargetTeacher, "pick_place": PickPlaceTeacher}

@@ -39,10 +39,19 @@ def test_the_pick_place_teacher_reads_the_cycle_off_the_state() -> None:
     dest = np.array([0.4, -0.5, 0.4])
     assert teacher(_obs(cube, dest, cube, True))[3] == 1.0  # carried (target is not the cube): keep closed
     assert teacher(_obs(dest, dest, dest + 0.001, True))[3] == -1.0  # at the destination: open
+    # Carried, it is the cube that must arrive: a hand 2 cm off the cube's centre opens when
+    # the cube is there, and a cube 2 cm short is moved on although the hand is there.
+    assert teacher(_obs(dest + 0.02 * a, dest, dest + 0.001, True))[3] == -1.0
+    act = teacher(_obs(dest, dest, dest - 0.02 * approach_direction(dest), True))
+    assert act[3] == 1.0 and np.dot(act[:3], approach_direction(dest)) > 0
+    # Off the line but within the clearance of the cube (just after a place): straight back out.
+    beside = cube - 0.03 * a + np.array([0.0, 0.0, 0.03])
+    act = teacher(_obs(beside, cube, cube, False))
+    assert act[3] == -1.0 and np.allclose(act[:3] / np.linalg.norm(act[:3]), -a)
 
 
 def _places(teacher, seconds: float) -> int:
-    env = make_env("pick_place", "none", human="out_of_reach", control_hz=250.0)
+    env = make_env("pick_place", "none", human="out_of_reach", control_hz=500.0)  # training's rate
     obs, info = env.reset(seed=0)
     for _ in range(round(seconds / env.unwrapped.dt)):
         obs, _, terminated, _, info = env.step(teacher(obs))
@@ -52,7 +61,7 @@ def _places(teacher, seconds: float) -> int:
 
 
 def test_the_pick_place_teacher_places_cubes() -> None:
-    assert _places(PickPlaceTeacher(), 6.0) >= 1
+    assert _places(PickPlaceTeacher(), 8.0) >= 1
 
 
 def test_the_target_teacher_is_the_go_to_target_law_on_the_observation() -> None:
