@@ -52,27 +52,30 @@ class PickPlaceTeacher:
     off the state (the target is the cube unless it is carried; the holding flag; where the
     end-effector is on the approach line), not remembered.
 
-    Away from the approach line (further than ``corridor``) it goes to the point ``clearance``
-    before the target along :func:`~hri_gym.envs.pick_place_v0.approach_direction` (backing
-    out along that direction first where it is within ``clearance`` of the target); on the
-    line, in to the target; within ``grasp_tolerance`` of the cube it closes, and with the cube
-    within ``release_tolerance`` of the destination it opens; holding a cube not yet carried,
-    it lifts it. While carrying, "where it is" is the cube's position, not the hand's: a grasp
-    off the cube's centre must not leave the cube short. Gripper: +1 closed, -1 open.
+    It aims at a point on the approach line through the target
+    (:func:`~hri_gym.envs.pick_place_v0.approach_direction`), back from the target by ``funnel``
+    times its distance off that line (at most ``clearance``): from afar it comes to the point
+    before the target, on the line it goes in, beside the cube it backs out. Within
+    ``grasp_tolerance`` of the cube it closes; with the cube within ``release_tolerance`` of
+    the destination it opens; holding a cube not yet carried, it lifts it. While carrying,
+    "where it is" is the cube's position, not the hand's: a grasp off the cube's centre must
+    not leave the cube short. Gripper: +1 closed, -1 open.
 
     The release tolerance is twice the sequencer's 6 mm so that an imitation's error stays
     inside it: imitating a 6 mm teacher, the policy stalled about 8 mm from the destination,
     holding the cube, where its velocity errors (~1 cm/s) match the teacher's own speed there.
     The grasp keeps 6 mm: closing 12 mm off the cube's centre, the imitation dropped the cube
-    while carrying it. Measured, seeds 0-2 with and without the person: 4 cubes placed in
-    20 s at 250 Hz, 500 Hz (training) and 1 kHz control (evaluation).
+    while carrying it. A first teacher that switched between the two aim points (before the
+    target; the target once on the line) placed 4 cubes in 20 s, but its imitations stalled
+    where the switch is; this one places 3 (seeds 0-2, with and without the person, at 250 Hz,
+    500 Hz (training) and 1 kHz control (evaluation); measured).
     """
 
     def __init__(
         self, clearance: float = 0.08, grasp_tolerance: float = 0.006, release_tolerance: float = 0.012,
-        corridor: float = 0.02, max_speed: float = 0.4,
+        funnel: float = 4.0, max_speed: float = 0.4,
     ) -> None:
-        self.clearance, self.corridor = clearance, corridor
+        self.clearance, self.funnel = clearance, funnel
         self.grasp_tolerance, self.release_tolerance = grasp_tolerance, release_tolerance
         self.law = GoToTarget(eta=3.0, max_speed=max_speed)
 
@@ -85,17 +88,15 @@ class PickPlaceTeacher:
         # should (a grasp off the cube's centre would otherwise leave the cube short of it).
         moved = cube if carrying else ee
         approach = approach_direction(target)
-        above = target - self.clearance * approach
-        along = min(max(float(np.dot(moved - above, approach)), 0.0), self.clearance)
-        on_line = float(np.linalg.norm(moved - above - along * approach)) < self.corridor
+        # A funnel onto the approach line: the aim point lies back along the line by
+        # ``funnel`` times the distance off it (at most ``clearance``), so the velocity field is
+        # continuous in the state (an imitation averages a switch between two goals into a
+        # stall between them) and, near the target but off the line, it backs out.
+        rel = moved - target
+        off = float(np.linalg.norm(rel - float(np.dot(rel, approach)) * approach))
+        goal = target - min(self.funnel * off, self.clearance) * approach
         tolerance = self.release_tolerance if carrying else self.grasp_tolerance
-        near = float(np.linalg.norm(moved - target)) < tolerance
-        if near or on_line:
-            goal = target
-        elif float(np.linalg.norm(moved - target)) < self.clearance:
-            goal = moved - self.clearance * approach  # back out first: no sweep across the cube
-        else:
-            goal = above
+        near = float(np.linalg.norm(rel)) < tolerance
         if carrying:
             grip = -1.0 if near else 1.0
         elif obs[HOLDING] > 0.5:

@@ -97,6 +97,8 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"ppo_bc: DAgger rounds after the teacher's own (default {DaggerConfig.rounds})")
     p.add_argument("--dagger-episodes", type=int, default=DaggerConfig.episodes,
                    help=f"ppo_bc: episodes per DAgger round (default {DaggerConfig.episodes})")
+    p.add_argument("--dagger-epochs", type=int, default=DaggerConfig.epochs,
+                   help=f"ppo_bc: passes over the data set per DAgger refit (default {DaggerConfig.epochs})")
     p.add_argument("--critic-warmup", type=int, default=10_000, metavar="STEPS",
                    help="ppo_bc: PPO's first STEPS steps fit only the value function (default 10000)")
     return p
@@ -341,7 +343,7 @@ def _imitate(args: argparse.Namespace, model: Any, normalizer: Any, make_one: An
 
     from .imitation import dagger
 
-    cfg = DaggerConfig(rounds=args.dagger_rounds, episodes=args.dagger_episodes)
+    cfg = DaggerConfig(rounds=args.dagger_rounds, episodes=args.dagger_episodes, epochs=args.dagger_epochs)
     env = make_one()
     try:
         log = dagger(model, normalizer, env, args.task, cfg, args.seed)

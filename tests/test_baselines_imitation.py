@@ -44,10 +44,16 @@ def test_the_pick_place_teacher_reads_the_cycle_off_the_state() -> None:
     assert teacher(_obs(dest + 0.02 * a, dest, dest + 0.001, True))[3] == -1.0
     act = teacher(_obs(dest, dest, dest - 0.02 * approach_direction(dest), True))
     assert act[3] == 1.0 and np.dot(act[:3], approach_direction(dest)) > 0
-    # Off the line but within the clearance of the cube (just after a place): straight back out.
+    # Off the line but near the cube (just after a place): back out along the line first.
     beside = cube - 0.03 * a + np.array([0.0, 0.0, 0.03])
     act = teacher(_obs(beside, cube, cube, False))
-    assert act[3] == -1.0 and np.allclose(act[:3] / np.linalg.norm(act[:3]), -a)
+    assert act[3] == -1.0 and np.dot(act[:3], a) < 0
+    # The field is continuous in the state (Lipschitz: the gain 3/s times 1 + the funnel's 4):
+    # no switch between two goals that an imitation would average into a stall.
+    dx = np.full(3, 1e-3)
+    for ee in (off_line, on_line, beside):
+        step = teacher(_obs(ee + dx, cube, cube, False))[:3] - teacher(_obs(ee, cube, cube, False))[:3]
+        assert np.linalg.norm(step) <= 3.0 * (1.0 + teacher.funnel) * np.linalg.norm(dx)
 
 
 def _places(teacher, seconds: float) -> int:
