@@ -120,7 +120,10 @@ class DaggerConfig:
         noise: std of the Gaussian added to the executed velocity in round 0 (m/s), so the
             teacher's data already show recoveries.
         epochs: passes over the data set per refit; batch: minibatch size; lr: Adam's rate.
-        gripper_weight: weight of the gripper's squared error against a velocity's.
+        gripper_weight: weight of the gripper's squared error against a velocity's (m/s):
+            a 1 cm/s velocity error costs what a 0.1 gripper error does, because the
+            imitations stalled where the teacher's velocity is a few cm/s while the gripper's
+            errors at its switches (up to 2) took the fit.
     """
 
     rounds: int = 6
@@ -130,7 +133,7 @@ class DaggerConfig:
     epochs: int = 15
     batch: int = 256
     lr: float = 1e-3
-    gripper_weight: float = 1.0
+    gripper_weight: float = 0.01
 
 
 @dataclass

@@ -171,7 +171,7 @@ class Agent:
     obs_var: np.ndarray | None = None
     clip_obs: float = 10.0
     epsilon: float = 1e-8
-    #: ``"features"``: the policy takes the raw observation with
+    #: ``"features"`` / ``"features_near"``: the policy takes the raw observation with
     #: :func:`baselines.wrappers.task_features` appended (record key ``observation``).
     observation: str = "raw"
     task: str | None = None
@@ -180,10 +180,10 @@ class Agent:
         pass
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
-        if self.observation == "features" and self.task is not None:
+        if self.observation != "raw" and self.task is not None:
             from .wrappers import task_features
 
-            obs = task_features(self.task, obs)
+            obs = task_features(self.task, obs, near=self.observation == "features_near")
         if self.obs_mean is None or self.obs_var is None:
             return obs
         z = (np.asarray(obs, dtype=float) - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
@@ -249,10 +249,10 @@ def load_agent(path: str | Path, env: gym.Env | None = None, algo: str | None = 
             )
     if env is not None:
         env_obs = env.observation_space
-        if agent.observation == "features" and agent.task is not None and isinstance(env_obs, gym.spaces.Box):
-            from .wrappers import FEATURE_SIZE
+        if agent.observation != "raw" and agent.task is not None and isinstance(env_obs, gym.spaces.Box):
+            from .wrappers import feature_size
 
-            n = env_obs.shape[0] + FEATURE_SIZE[agent.task]
+            n = env_obs.shape[0] + feature_size(agent.task, agent.observation)
             env_obs = gym.spaces.Box(-np.inf, np.inf, (n,), dtype=np.float64)
         for what, mine, theirs in (
             ("observation", model.observation_space, env_obs),

@@ -32,15 +32,32 @@ EE, TARGET_REL, CUBE, DEST_REL = slice(14, 17), slice(17, 20), slice(21, 24), sl
 RAW_SIZE = {"static_target": 57, "pick_place": 65}
 #: Features appended per task.
 FEATURE_SIZE = {"static_target": 1, "pick_place": 7}
-#: Observation modes of training: the raw observation, or with :func:`task_features`.
-OBSERVATIONS = ("raw", "features")
+#: Observation modes of training: the raw observation, or with :func:`task_features`
+#: (``"features_near"``: with its near-contact features too).
+OBSERVATIONS = ("raw", "features", "features_near")
+#: Length scale of the near-contact features (m): ``exp(-d / NEAR_SCALE)``.
+NEAR_SCALE = 0.01
 
 
-def task_features(task: str, obs: np.ndarray) -> np.ndarray:
+def feature_size(task: str, observation: str) -> int:
+    """How many values :func:`task_features` appends in ``observation`` mode (0 for raw)."""
+    if observation == "raw":
+        return 0
+    return FEATURE_SIZE[task] + (NEAR_SIZE[task] if observation == "features_near" else 0)
+
+
+#: Near-contact features appended per task in ``"features_near"`` mode.
+NEAR_SIZE = {"static_target": 1, "pick_place": 2}
+
+
+def task_features(task: str, obs: np.ndarray, near: bool = False) -> np.ndarray:
     """The raw observation(s) ``obs`` (``(..., n)``) with the task's features appended.
 
     static_target: ``||target - ee||``. pick_place: ``cube - ee`` (3), ``destination - ee`` (3),
-    ``||current target - ee||``. All in metres, computed from ``obs`` only.
+    ``||current target - ee||``. All in metres, computed from ``obs`` only. ``near``: then
+    ``exp(-||current target - ee|| / NEAR_SCALE)`` and, for pick_place,
+    ``exp(-||destination - cube|| / NEAR_SCALE)``: the last centimetres, where a grasp or a
+    release is decided, resolved (as distances they are a few hundredths of their spread).
     """
     obs = np.asarray(obs, dtype=np.float64)
     if obs.shape[-1] != RAW_SIZE[task]:
@@ -52,20 +69,23 @@ def task_features(task: str, obs: np.ndarray) -> np.ndarray:
         ee, cube = obs[..., EE], obs[..., CUBE]
         dest = cube + obs[..., DEST_REL]
         extra = np.concatenate((cube - ee, dest - ee, dist), axis=-1)
+    if near:
+        close = [dist] if task == "static_target" else [dist, np.linalg.norm(obs[..., DEST_REL], axis=-1, keepdims=True)]
+        extra = np.concatenate((extra, *(np.exp(-d / NEAR_SCALE) for d in close)), axis=-1)
     return np.concatenate((obs, extra), axis=-1)
 
 
 class TaskFeatures(gym.ObservationWrapper[np.ndarray, np.ndarray, np.ndarray]):
     """The env's observation with :func:`task_features` appended."""
 
-    def __init__(self, env: gym.Env, task: str) -> None:
+    def __init__(self, env: gym.Env, task: str, near: bool = False) -> None:
         super().__init__(env)
-        self.task = task
-        n = RAW_SIZE[task] + FEATURE_SIZE[task]
+        self.task, self.near = task, near
+        n = RAW_SIZE[task] + feature_size(task, "features_near" if near else "features")
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), dtype=np.float64)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        return task_features(self.task, observation)
+        return task_features(self.task, observation, self.near)
 
 
 class RandomStart(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
@@ -152,7 +172,7 @@ def wrap_for_training(
     ``person_absent_share`` of the episodes after it, or throughout), a random start of up to
     ``random_start`` steps, episodes truncated after ``episode_steps`` (0: the registered
     limit; shorter episodes give more starts per step, and truncation is not termination, so
-    the learner bootstraps through it), and ``observation="features"``."""
+    the learner bootstraps through it), and ``observation="features"`` or ``"features_near"``."""
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {OBSERVATIONS}; got {observation!r}")
     if person_curriculum > 0 or person_absent_share > 0:
@@ -161,6 +181,6 @@ def wrap_for_training(
         env = gym.wrappers.TimeLimit(env, max_episode_steps=episode_steps)
     if random_start > 0:
         env = RandomStart(env, random_start)
-    if observation == "features":
-        env = TaskFeatures(env, task)
+    if observation != "raw":
+        env = TaskFeatures(env, task, near=observation == "features_near")
     return env

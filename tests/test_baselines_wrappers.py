@@ -14,10 +14,12 @@ import hri_gym  # noqa: F401
 from baselines.rl import TASKS, make_env
 from baselines.wrappers import (
     FEATURE_SIZE,
+    NEAR_SCALE,
     RAW_SIZE,
     PersonCurriculum,
     RandomStart,
     TaskFeatures,
+    feature_size,
     task_features,
     wrap_for_training,
 )
@@ -35,6 +37,20 @@ def test_pick_place_features_are_the_cube_and_destination_relative_to_the_end_ef
     np.testing.assert_allclose(obs[-4:-1], dest - ee, atol=1e-9)
     assert obs[-1] == pytest.approx(info["target_error"], abs=1e-9)
     np.testing.assert_array_equal(obs[:65], env.unwrapped._observation())
+
+
+def test_near_features_resolve_the_last_centimetres() -> None:
+    env = TaskFeatures(make_env("pick_place", "none", control_hz=250.0), "pick_place", near=True)
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (RAW_SIZE["pick_place"] + feature_size("pick_place", "features_near"),) == (74,)
+    assert env.observation_space.contains(obs)
+    np.testing.assert_array_equal(obs[:72], task_features("pick_place", obs[:65]))
+    assert obs[72] == pytest.approx(np.exp(-info["target_error"] / NEAR_SCALE), rel=1e-9)
+    assert obs[73] == pytest.approx(np.exp(-np.linalg.norm(info["destination"] - info["cube_position"]) / NEAR_SCALE))
+    # 6 mm and 2 cm from the target: a difference of a third of the feature's range.
+    d = np.array([0.006, 0.02])
+    assert np.exp(-d[0] / NEAR_SCALE) - np.exp(-d[1] / NEAR_SCALE) > 0.4
+    assert feature_size("static_target", "raw") == 0 and feature_size("static_target", "features_near") == 2
 
 
 def test_static_target_feature_is_the_distance_and_batches_work() -> None:
