@@ -59,7 +59,8 @@ class PickPlaceTeacher:
     ``grasp_tolerance`` of the cube it closes; with the cube within ``release_tolerance`` of
     the destination it opens; holding a cube not yet carried, it lifts it. While carrying,
     "where it is" is the cube's position, not the hand's: a grasp off the cube's centre must
-    not leave the cube short. Gripper: +1 closed, -1 open.
+    not leave the cube short. It never moves slower than ``min_speed`` more than 2 mm from its
+    aim. Gripper: +1 closed, -1 open.
 
     The release tolerance is twice the sequencer's 6 mm so that an imitation's error stays
     inside it: imitating a 6 mm teacher, the policy stalled about 8 mm from the destination,
@@ -73,9 +74,9 @@ class PickPlaceTeacher:
 
     def __init__(
         self, clearance: float = 0.08, grasp_tolerance: float = 0.006, release_tolerance: float = 0.012,
-        funnel: float = 4.0, max_speed: float = 0.4,
+        funnel: float = 4.0, max_speed: float = 0.4, min_speed: float = 0.03,
     ) -> None:
-        self.clearance, self.funnel = clearance, funnel
+        self.clearance, self.funnel, self.min_speed = clearance, funnel, min_speed
         self.grasp_tolerance, self.release_tolerance = grasp_tolerance, release_tolerance
         self.law = GoToTarget(eta=3.0, max_speed=max_speed)
 
@@ -103,7 +104,15 @@ class PickPlaceTeacher:
             goal, grip = target + LIFT, 1.0
         else:
             grip = 1.0 if near else -1.0
-        return np.concatenate((self.law.velocity(moved, goal), (grip,)))
+        v = self.law.velocity(moved, goal)
+        # No creeping: the proportional law slows to ~1 cm/s where the grasp is decided, as slow
+        # as an imitation's errors, and the imitations stalled there. Above ``min_speed`` the
+        # error is a small share of the command; within 2 mm of the goal (0.6 mm a step at
+        # 3 cm/s and 50 Hz) the law's own speed holds it there.
+        speed, gap = float(np.linalg.norm(v)), float(np.linalg.norm(goal - moved))
+        if gap > 0.002 and speed < self.min_speed:
+            v *= self.min_speed / max(speed, 1e-12)
+        return np.concatenate((v, (grip,)))
 
 
 TEACHERS = {"static_target": TargetTeacher, "pick_place": PickPlaceTeacher}
@@ -121,9 +130,9 @@ class DaggerConfig:
             teacher's data already show recoveries.
         epochs: passes over the data set per refit; batch: minibatch size; lr: Adam's rate.
         gripper_weight: weight of the gripper's squared error against a velocity's (m/s):
-            a 1 cm/s velocity error costs what a 0.1 gripper error does, because the
-            imitations stalled where the teacher's velocity is a few cm/s while the gripper's
-            errors at its switches (up to 2) took the fit.
+            a 1 cm/s velocity error costs what a 0.03 gripper error does. At 1 the gripper's
+            errors at its switches (up to 2) took the fit and the imitations stalled where the
+            teacher's velocity is a few cm/s; at 0.01 they stopped at the cube, open.
     """
 
     rounds: int = 6
@@ -133,7 +142,7 @@ class DaggerConfig:
     epochs: int = 15
     batch: int = 256
     lr: float = 1e-3
-    gripper_weight: float = 0.01
+    gripper_weight: float = 0.1
 
 
 @dataclass

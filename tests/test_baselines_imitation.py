@@ -48,6 +48,8 @@ def test_the_pick_place_teacher_reads_the_cycle_off_the_state() -> None:
     beside = cube - 0.03 * a + np.array([0.0, 0.0, 0.03])
     act = teacher(_obs(beside, cube, cube, False))
     assert act[3] == -1.0 and np.dot(act[:3], a) < 0
+    # No creeping where the grasp is decided: 4 mm from the cube it still moves at 3 cm/s.
+    assert np.linalg.norm(teacher(_obs(cube - 0.004 * a, cube, cube, False))[:3]) == pytest.approx(teacher.min_speed)
     # The field is continuous in the state (Lipschitz: the gain 3/s times 1 + the funnel's 4):
     # no switch between two goals that an imitation would average into a stall.
     dx = np.full(3, 1e-3)
