@@ -32,6 +32,8 @@ from .wrappers import CUBE, EE, TARGET_REL
 
 #: Index of the "gripper holds the cube" flag in PickPlace-v0's observation.
 HOLDING = 24
+#: Distance off the approach line (m) within which the teacher aims at the target itself.
+FUNNEL_SLACK = 0.003
 #: The teacher's lift above the pick point before the cube counts as carried (m).
 LIFT = np.array((0.0, 0.0, 0.03))
 
@@ -54,7 +56,8 @@ class PickPlaceTeacher:
 
     It aims at a point on the approach line through the target
     (:func:`~hri_gym.envs.pick_place_v0.approach_direction`), back from the target by ``funnel``
-    times its distance off that line (at most ``clearance``): from afar it comes to the point
+    times its distance off that line beyond :data:`FUNNEL_SLACK` (at most ``clearance``):
+    from afar it comes to the point
     before the target, on the line it goes in, beside the cube it backs out. Within
     ``grasp_tolerance`` of the cube it closes; with the cube within ``release_tolerance`` of
     the destination it opens; holding a cube not yet carried, it lifts it. While carrying,
@@ -68,8 +71,8 @@ class PickPlaceTeacher:
     The grasp keeps 6 mm: closing 12 mm off the cube's centre, the imitation dropped the cube
     while carrying it. A first teacher that switched between the two aim points (before the
     target; the target once on the line) placed 4 cubes in 20 s, but its imitations stalled
-    where the switch is; this one places 3 (seeds 0-2, with and without the person, at 250 Hz,
-    500 Hz (training) and 1 kHz control (evaluation); measured).
+    where the switch is; this one places 4 too (seeds 0-2, with and without the person, at
+    250 Hz, 500 Hz (training) and 1 kHz control (evaluation); measured).
     """
 
     def __init__(
@@ -95,7 +98,9 @@ class PickPlaceTeacher:
         # stall between them) and, near the target but off the line, it backs out.
         rel = moved - target
         off = float(np.linalg.norm(rel - float(np.dot(rel, approach)) * approach))
-        goal = target - min(self.funnel * off, self.clearance) * approach
+        # Within FUNNEL_SLACK of the line it aims at the target itself: otherwise the aim
+        # point's back-off (4 x 2 mm) would hold the hand just outside the grasp tolerance.
+        goal = target - min(self.funnel * max(off - FUNNEL_SLACK, 0.0), self.clearance) * approach
         tolerance = self.release_tolerance if carrying else self.grasp_tolerance
         near = float(np.linalg.norm(rel)) < tolerance
         if carrying:

@@ -132,3 +132,20 @@ def test_the_critic_warmup_holds_the_actor_and_then_lets_it_learn() -> None:
     assert not all(np.array_equal(c, p.detach()) for c, p in zip(critic, model.policy.value_net.parameters(), strict=True))
     model.learn(32, callback=critic_warmup(64), reset_num_timesteps=False)  # past the warm-up
     assert not all(np.array_equal(a, p.detach()) for a, p in zip(actor, actor_parameters(model.policy), strict=True))
+
+
+def test_following_its_own_field_the_hand_gets_within_the_grasp_tolerance() -> None:
+    # A point hand moved by the teacher's command (50 Hz) from just off the line: no rest
+    # point outside the tolerance (with a back-off for any distance off the line there was one,
+    # 7 mm before the cube, and the imitations stopped at it).
+    teacher = PickPlaceTeacher()
+    cube = np.array([0.6, 0.5, 0.4])
+    a = approach_direction(cube)
+    side = np.cross(a, (0.0, 0.0, 1.0))
+    ee = cube - 0.05 * a + 0.002 * side / np.linalg.norm(side)
+    for _ in range(200):
+        act = teacher(_obs(ee, cube, cube, False))
+        if act[3] > 0:
+            break
+        ee = ee + 0.02 * act[:3]
+    assert act[3] == 1.0 and np.linalg.norm(ee - cube) < teacher.grasp_tolerance
