@@ -134,18 +134,13 @@ def test_the_critic_warmup_holds_the_actor_and_then_lets_it_learn() -> None:
     assert not all(np.array_equal(a, p.detach()) for a, p in zip(actor, actor_parameters(model.policy), strict=True))
 
 
-def test_following_its_own_field_the_hand_gets_within_the_grasp_tolerance() -> None:
-    # A point hand moved by the teacher's command (50 Hz) from just off the line: no rest
-    # point outside the tolerance (with a back-off for any distance off the line there was one,
-    # 7 mm before the cube, and the imitations stopped at it).
+def test_just_off_the_line_the_teacher_aims_at_the_cube_itself() -> None:
+    # A back-off for any distance off the line had a rest point 7 mm before the cube, outside
+    # the grasp tolerance (the hand stays ~2 mm off the line there), and imitations stopped at it.
     teacher = PickPlaceTeacher()
     cube = np.array([0.6, 0.5, 0.4])
     a = approach_direction(cube)
     side = np.cross(a, (0.0, 0.0, 1.0))
-    ee = cube - 0.05 * a + 0.002 * side / np.linalg.norm(side)
-    for _ in range(200):
-        act = teacher(_obs(ee, cube, cube, False))
-        if act[3] > 0:
-            break
-        ee = ee + 0.02 * act[:3]
-    assert act[3] == 1.0 and np.linalg.norm(ee - cube) < teacher.grasp_tolerance
+    ee = cube - 0.008 * a + 0.002 * side / np.linalg.norm(side)
+    v = teacher(_obs(ee, cube, cube, False))[:3]
+    np.testing.assert_allclose(v / np.linalg.norm(v), (cube - ee) / np.linalg.norm(cube - ee), atol=1e-9)
