@@ -266,6 +266,10 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
         hp = fit_rollout(hyperparameters(args.algo, steps), steps, args.n_envs)
         model = cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=tb, verbose=0, **hp)
     imitation = _imitate(args, model, venv, make_one) if args.algo == "ppo_bc" and not (ckpt and args.resume) else None
+    if args.algo == "ppo_bc":
+        # The imitated actor is a function of the normalised observation: the normaliser stays
+        # as the imitation fitted it (PPO's own rollouts would move the statistics under it).
+        venv.training = False
     done = int(model.num_timesteps)
     stats = _EpisodeStats(args.n_envs)
     t0 = time.perf_counter()

@@ -125,6 +125,9 @@ def test_the_critic_warmup_holds_the_actor_and_then_lets_it_learn() -> None:
     venv = DummyVecEnv([lambda: make_env("static_target", "none", control_hz=250.0)])
     model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=32, batch_size=32, n_epochs=2,
                 policy_kwargs={"net_arch": [16, 16]})
+    # Imitated first, as in ppo_bc (the fit leaves its last gradients on the actor).
+    rng = np.random.default_rng(0)
+    fit(model.policy, rng.normal(size=(64, 57)), rng.normal(size=(64, 3)), DaggerConfig(epochs=1), seed=0)
     actor = [p.detach().clone() for p in actor_parameters(model.policy)]
     critic = [p.detach().clone() for p in model.policy.value_net.parameters()]
     model.learn(64, callback=critic_warmup(64))

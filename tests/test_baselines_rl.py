@@ -52,6 +52,10 @@ def test_a_few_hundred_steps_train_save_load_and_act(algo: str, tmp_path: Path) 
         imitation = record["imitation"]
         assert imitation["method"] == "dagger" and [r["round"] for r in imitation["rounds"]] == [0, 1]
         assert imitation["rounds"][0]["beta"] == 1.0 and imitation["rounds"][1]["beta"] == 0.0
+        import pickle
+
+        with (out / "model.vecnormalize.pkl").open("rb") as f:  # as the imitation fitted it
+            assert pickle.load(f).obs_rms.count == imitation["rounds"][0]["data_set"]
     else:
         assert record["imitation"] is None
     assert list((out / "tb").rglob("events.out.tfevents.*"))  # TensorBoard log
