@@ -17,6 +17,7 @@ _.domain
 _.frame_number
 _.timestamp
 _._on_rollout_end  # stable-baselines3 callback hook, called by SB3 (baselines/lagrangian.py)
+_._on_training_start  # stable-baselines3 callback hook, called by SB3 (baselines/imitation.py)
 _.eps_abs  # piqp solver settings (safety/qp.py)
 _.eps_rel
 _.preconditioner_reuse_on_update
