@@ -12,9 +12,9 @@ fine-tunes it on the task's own reward; the task, its reward and its metrics sta
 * Each DAgger round runs the learner (the teacher's action in a share ``beta`` of the steps,
   falling to 0), labels every visited state with the teacher's action, adds them to the data
   set and refits the policy's mean action to all of it.
-* The observation normaliser is fitted to the first round's states and then frozen for the
-  rounds (the policy's input must not move while it is fitted); PPO's ``VecNormalize`` goes on
-  from it.
+* The observation normaliser is fitted to the first round's states and then frozen, for the
+  rounds and for PPO after them (the policy is a function of the normalised input, and the
+  imitation placed no cube once PPO's rollouts had moved the statistics under it).
 """
 
 from __future__ import annotations
