@@ -274,7 +274,7 @@ def train(args: argparse.Namespace, argv: list[str] | None = None) -> dict[str, 
     stats = _EpisodeStats(args.n_envs)
     t0 = time.perf_counter()
     callbacks = _callbacks(args, out, steps, stats)
-    if imitation is not None:
+    if args.algo == "ppo_bc":  # on resume too: the warm-up counts the run's steps
         from .imitation import critic_warmup
 
         callbacks.append(critic_warmup(args.critic_warmup))
