@@ -180,6 +180,13 @@ def _rollout(env: Any, act: Any, teacher: Any, episodes: int, beta: float, noise
     return states, labels, ends
 
 
+def mean_action(policy: Any, obs: Any) -> Any:
+    """A stable-baselines3 actor-critic ``policy``'s mean action on normalised ``obs`` (a
+    torch tensor ``(n, obs)``): what is fitted, and what the learner does in the rounds."""
+    features = policy.extract_features(obs, policy.pi_features_extractor)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+
 def fit(policy: Any, x: np.ndarray, y: np.ndarray, cfg: DaggerConfig, seed: int) -> float:
     """Fit a stable-baselines3 actor-critic ``policy``'s mean action to ``y`` on the normalised
     observations ``x``; the last epoch's mean weighted squared error."""
@@ -195,8 +202,7 @@ def fit(policy: Any, x: np.ndarray, y: np.ndarray, cfg: DaggerConfig, seed: int)
     for _ in range(cfg.epochs):
         loss_sum = 0.0
         for idx in torch.randperm(len(xt), generator=gen).split(cfg.batch):
-            features = policy.extract_features(xt[idx], policy.pi_features_extractor)
-            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            mean = mean_action(policy, xt[idx])
             loss = (((mean - yt[idx]) ** 2) * weight).mean()
             opt.zero_grad()
             loss.backward()
@@ -220,8 +226,7 @@ def dagger(model: Any, normalizer: Any, env: Any, task: str, cfg: DaggerConfig, 
     def act(obs: np.ndarray) -> np.ndarray:
         z = normalizer.normalize_obs(np.asarray(obs, dtype=np.float64)[None])
         with torch.no_grad():
-            features = policy.extract_features(torch.as_tensor(z, dtype=torch.float32), policy.pi_features_extractor)
-            return policy.action_net(policy.mlp_extractor.forward_actor(features))[0].numpy()
+            return mean_action(policy, torch.as_tensor(z, dtype=torch.float32))[0].numpy()
 
     states: list[np.ndarray] = []
     labels: list[np.ndarray] = []

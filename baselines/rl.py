@@ -57,8 +57,9 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
     },
 }
 HYPERPARAMETERS["ppo_lag"] = HYPERPARAMETERS["ppo"]
-# The teacher's steps (approach line, close within 6 mm) need a wider network than 2 x 64 to
-# be imitated; a slower rate and a narrow noise keep the fine-tuning near what was imitated.
+# 2 x 256: the width every imitation run of issue 18 used (2 x 512 placed no more cubes; 2 x 64
+# was not tried). The slower rate and narrower noise are meant to keep PPO near what was
+# imitated; that PPO then keeps the skill is not measured (RUNS.md, session 5).
 HYPERPARAMETERS["ppo_bc"] = HYPERPARAMETERS["ppo"] | {
     "learning_rate": 1e-4, "policy_kwargs": {"net_arch": [256, 256], "log_std_init": -2.0},
 }

@@ -19,8 +19,9 @@ drift), ``--person-curriculum EPISODES``, ``--person-absent-share P`` and ``--hu
 (no person near).
 ``--algo ppo_lag`` is PPO-Lagrangian (baselines/lagrangian.py) with ``--cost-limit`` and
 ``--lambda-lr``. ``--algo ppo_bc`` first pre-trains the policy by DAgger on the task's scripted
-teacher (baselines/imitation.py; ``--dagger-rounds``, ``--dagger-episodes``, in the same
-training env), then fine-tunes it with PPO for ``--steps``.
+teacher (baselines/imitation.py; ``--dagger-rounds``, ``--dagger-episodes``, ``--dagger-epochs``,
+in the same training env), then trains it with PPO for ``--steps``, the actor held for the first
+``--critic-warmup`` of them and the observation normaliser held throughout.
 """
 
 from __future__ import annotations

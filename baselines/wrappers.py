@@ -37,6 +37,8 @@ FEATURE_SIZE = {"static_target": 1, "pick_place": 7}
 OBSERVATIONS = ("raw", "features", "features_near")
 #: Length scale of the near-contact features (m): ``exp(-d / NEAR_SCALE)``.
 NEAR_SCALE = 0.01
+#: Near-contact features appended per task in ``"features_near"`` mode.
+NEAR_SIZE = {"static_target": 1, "pick_place": 2}
 
 
 def feature_size(task: str, observation: str) -> int:
@@ -45,9 +47,6 @@ def feature_size(task: str, observation: str) -> int:
         return 0
     return FEATURE_SIZE[task] + (NEAR_SIZE[task] if observation == "features_near" else 0)
 
-
-#: Near-contact features appended per task in ``"features_near"`` mode.
-NEAR_SIZE = {"static_target": 1, "pick_place": 2}
 
 
 def task_features(task: str, obs: np.ndarray, near: bool = False) -> np.ndarray:
