@@ -23,10 +23,24 @@ LOOPBACK = "tcp://127.0.0.1:*"
 POSE = np.arange(27, dtype=float).reshape(9, 3) / 10
 
 
-def connected(timeout_s=0.3):
+class ManualClock:
+    """A subscriber clock that moves only when the test says, so a stall on a loaded machine
+    cannot make a stream stale between a message and the check that it is fresh."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+    def advance(self, seconds):
+        self.now += seconds
+
+
+def connected(timeout_s=0.3, clock=None):
     pub = PosePublisher(LOOPBACK)
     assert pub.address.startswith("tcp://127.0.0.1:")
-    sub = PoseSubscriber(pub.address, timeout_s=timeout_s)
+    sub = PoseSubscriber(pub.address, timeout_s=timeout_s, **({} if clock is None else {"clock": clock}))
     # PUB/SUB drops messages until the subscription has reached the publisher
     deadline = time.monotonic() + 5
     while sub.latest_pose is None:
@@ -34,6 +48,17 @@ def connected(timeout_s=0.3):
         pub.publish_pose(time.time(), POSE, np.ones(N_JOINTS, bool))
         sub.poll(0.02)
     return pub, sub
+
+
+def settled(timeout_s=0.3):
+    """`connected` on a manual clock, its queue drained and any flood flagged while connecting
+    (a slow poll with messages still waiting) moved out of the timeout window."""
+    clock = ManualClock()
+    pub, sub = connected(timeout_s, clock)
+    while sub.poll(0.2):
+        pass
+    clock.advance(2 * timeout_s)
+    return pub, sub, clock
 
 
 def wait_for(sub, check, seconds=2.0):
@@ -44,7 +69,7 @@ def wait_for(sub, check, seconds=2.0):
 
 
 def test_pose_round_trip_with_mask_reason_and_capture_time():
-    pub, sub = connected()
+    pub, sub, _ = settled()
     try:
         valid = np.ones(N_JOINTS, bool)
         valid[[2, 7]] = False
@@ -85,11 +110,14 @@ def test_covered_flag_and_prediction_round_trip():
 
 
 def test_stream_that_stops_is_stale_then_covered_and_recovers():
-    pub, sub = connected(timeout_s=0.15)
+    pub, sub, clock = settled(timeout_s=0.15)
     try:
+        assert sub.covered  # settling waited past the timeout with nothing sent
+        pub.publish_pose(time.time(), POSE, np.ones(9, bool))
+        wait_for(sub, lambda: not sub.stale())
         assert not sub.covered
-        time.sleep(0.2)
-        sub.poll()
+        clock.advance(0.2)
+        assert sub.poll() == 0
         assert sub.stale() and sub.covered  # no message for longer than the timeout
         pub.publish_pose(time.time(), POSE, np.ones(9, bool))
         wait_for(sub, lambda: not sub.stale())
@@ -98,10 +126,11 @@ def test_stream_that_stops_is_stale_then_covered_and_recovers():
         pub.close()
         sub.close()
     # a subscriber that never hears anything is stale after its timeout too
-    lonely = PoseSubscriber("tcp://127.0.0.1:1", timeout_s=0.05)
+    lonely_clock = ManualClock()
+    lonely = PoseSubscriber("tcp://127.0.0.1:1", timeout_s=0.05, clock=lonely_clock)
     try:
         assert not lonely.stale()
-        time.sleep(0.08)
+        lonely_clock.advance(0.08)
         assert lonely.poll() == 0 and lonely.covered and lonely.latest_pose is None
     finally:
         lonely.close()
@@ -156,7 +185,7 @@ def test_subscribed_live_human_reports_frames_then_covered_when_the_stream_stops
     from hri_gym.humans.live.source import LiveHuman, make_live_human
 
     pub = PosePublisher(LOOPBACK)
-    human = make_live_human(pub.address.replace("tcp://", "zmq://") + "?timeout=0.2")
+    human = make_live_human(pub.address.replace("tcp://", "zmq://") + "?timeout=0.5")
     assert isinstance(human, LiveHuman) and human.clock == "wall"
     try:
         human.reset()
@@ -174,7 +203,7 @@ def test_subscribed_live_human_reports_frames_then_covered_when_the_stream_stops
         again = human.observe(t + 0.001)
         assert again.time == seen.time <= t  # a frame keeps its time across calls
         np.testing.assert_allclose(human.pose(t).positions, POSE)
-        time.sleep(0.3)  # the publisher goes quiet
+        time.sleep(0.8)  # the publisher goes quiet for longer than the timeout
         late = human.observe(time.monotonic() - t0)
         assert late.camera_covered and not late.valid.any()
         assert late.time > seen.time
