@@ -46,8 +46,8 @@ levels = [
 
 def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None:
     exp = resolve("baselines")
-    # 2 tasks x (5 scripted + 2 agents x 3 regimes + PPO-Lagrangian x 2) x 3 people
-    assert len(exp.conditions) == 78
+    # 2 tasks x (5 scripted + 2 agents x 3 regimes + PPO-Lagrangian x 2 + PPO-BC x 2) x 3 people
+    assert len(exp.conditions) == 90
     specs = episode_specs(exp, [0], quick=False, series_seed=0)
     envs = {s["env"] for s in specs}
     assert envs == {"hri_gym/StaticTarget-v0", "hri_gym/PickPlace-v0"}
@@ -58,7 +58,7 @@ def test_the_baselines_experiment_covers_methods_agents_and_both_tasks() -> None
         (a, trained, method)
         for a in ("sac", "ppo")
         for trained, method in (("none", "none"), ("vfi", "vfi"), ("none", "vfi"))
-    } | {("ppo_lag", "none", "none"), ("ppo_lag", "none", "vfi")}
+    } | {(a, "none", method) for a in ("ppo_lag", "ppo_bc") for method in ("none", "vfi")}
     recorded = [
         s for s in episode_specs(exp, [0, 1, 12], quick=False, series_seed=0)
         if s["condition"].startswith("static/") and s["condition"].endswith("/recorded")
