@@ -10,7 +10,7 @@ from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import HumanDistanceConstraint
 from hri_gym.safety.guard import RANGE_TOLERANCE, _guard_kernel
 from hri_gym.safety.qp import FilterProblem
-from hri_gym.safety.vfi import FilterConfig, VFIController
+from hri_gym.safety.vfi import FilterConfig, VFIController, _problem
 
 TOL = 1e-12
 
@@ -94,3 +94,47 @@ def test_active_count_matches_reference() -> None:
         lower, upper = -np.abs(rng.normal(size=7)), np.abs(rng.normal(size=7))
         problem = FilterProblem(P=np.eye(7), c=np.zeros(7), G=g, h=h, lower=lower, upper=upper)
         assert problem.n_active(x) == int(problem.active(x).sum())
+
+
+@pytest.mark.parametrize("config", [
+    FilterConfig(),
+    FilterConfig(entities=("ee", "joint6", "joint5"), on_infeasible="stop"),
+    FilterConfig(entities=("ee", "joint6"), jacobians=1, use_zeta=True, on_infeasible="stop"),
+    FilterConfig(d_safe={"arms": 0.0, "torso": 0.5, "head": 0.6}, objective="thesis", use_zeta=True),
+])
+def test_compiled_problem_matches_the_constraint_classes_to_the_bit(config: FilterConfig) -> None:
+    """build_problem (compiled rows) against build_problem_reference (the classes one by one),
+    near a moving person with plane rows, rows cut to the box and rows that hold."""
+    robot = RobotModel.panda()
+    filt = VFIController(robot, config)
+    rng = np.random.default_rng(7)
+    cut = 0
+    for _ in range(120):
+        poses = 0.3 * rng.normal(size=(3, 9, 3)) + np.array([0.6, 0.0, 0.4])
+        obstacle = SkeletonObstacle(
+            poses, d_safe_region=(0.4, 0.5, 0.6), d_safe_joint=np.abs(0.05 * rng.normal(size=(3, 9))),
+            velocities=rng.normal(size=(3, 9, 3)),
+        )
+        q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
+        v = rng.normal(size=3) if config.objective == "thesis" else None
+        state = filt.prepare(q, rng.normal(0.0, 0.5, 7), rng.normal(size=7), v, obstacle)
+        fast, ref = filt.build_problem(state), filt.build_problem_reference(state)
+        for name in ("P", "c", "G", "h", "lower", "upper", "row_scale", "row_pose"):
+            np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+        assert fast.row_names == ref.row_names
+        uncut = _problem(ref.P, ref.c, [c.compute(state) for c in filt.constraints], state)
+        cut += int((ref.h != uncut.h).sum())
+    assert (cut > 0) == (config.on_infeasible == "stop")  # the cut to the box was exercised
+
+
+def test_violation_matches_reference() -> None:
+    rng = np.random.default_rng(8)
+    for k in range(500):
+        m = int(rng.integers(0, 8))
+        g, x, h = rng.normal(size=(m, 7)), rng.normal(size=7), rng.normal(size=m)
+        lower, upper = -np.abs(rng.normal(size=7)), np.abs(rng.normal(size=7))
+        if k % 50 == 0:
+            x[k % 7] = np.nan
+        problem = FilterProblem(P=np.eye(7), c=np.zeros(7), G=g, h=h, lower=lower, upper=upper)
+        fast, ref = problem.violation(x), problem.violation_reference(x)
+        assert (np.isnan(fast) and np.isnan(ref)) or abs(fast - ref) <= TOL * (1.0 + abs(ref)), (fast, ref)

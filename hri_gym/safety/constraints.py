@@ -155,12 +155,12 @@ class HumanDistanceConstraint:
             raise ValueError(f"regions must be 3 booleans (arms, torso, head); got {self.regions!r}")
         self.one_jacobian = bool(one_jacobian)
         self.use_zeta = bool(use_zeta)
-        self._active = np.flatnonzero(self.regions)
+        self.active_regions = np.flatnonzero(self.regions)  # the indices of the regions with rows
         self._region_rows: np.ndarray | None = None
         self._names: dict[tuple[str, ...], tuple[np.ndarray, tuple[str, ...]]] = {}
 
     def n_rows(self, n_entities: int) -> int:
-        return n_entities if self.one_jacobian else n_entities * self._active.shape[0]
+        return n_entities if self.one_jacobian else n_entities * self.active_regions.shape[0]
 
     def compute_rows(self, critical: CriticalPoints, entity_jacobians: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rows for entity translation Jacobians ``(E, 3, 7)``.
@@ -182,7 +182,7 @@ class HumanDistanceConstraint:
         region, pose = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
         _human_rows_kernel(
             critical.distance, critical.d_safe, critical.margin, critical.direction, critical.case,
-            critical.velocity, critical.pose, self._active, self.eta_d, self.one_jacobian, self.use_zeta,
+            critical.velocity, critical.pose, self.active_regions, self.eta_d, self.one_jacobian, self.use_zeta,
             self.MIN_SCALE_DISTANCE, grad, h, scale, region, pose,
         )
         # The Jacobian product in numpy, as the reference does: the same rounding, to the bit.
@@ -193,7 +193,7 @@ class HumanDistanceConstraint:
         self, critical: CriticalPoints, entity_jacobians: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`compute_rows` in numpy (the plain version the tests hold the kernel to)."""
-        active = self._active
+        active = self.active_regions
         n_e = entity_jacobians.shape[0]
         if self.one_jacobian:
             rows = np.arange(n_e)
@@ -221,7 +221,7 @@ class HumanDistanceConstraint:
     def compute(self, state: TickState) -> Rows:
         """The rows for the guard's state, named, scaled to m/s and with their pose."""
         g, h, region, scale, pose = self._kernel_rows(state.critical, state.entity_jacobians)
-        return Rows(g, h, self._row_names(state.entities, region), scale, pose)
+        return Rows(g, h, self.row_names(state.entities, region), scale, pose)
 
     def compute_reference(self, state: TickState) -> Rows:
         """:meth:`compute` in numpy."""
@@ -231,22 +231,22 @@ class HumanDistanceConstraint:
         d = critical.distance[entity, region]
         plane = critical.case[entity, region] == PLANE
         scale = np.where(plane, 1.0, 2.0 * np.maximum(d, self.MIN_SCALE_DISTANCE))
-        return Rows(g, h, self._row_names(entities, region), scale, critical.pose[entity, region].astype(int))
+        return Rows(g, h, self.row_names(entities, region), scale, critical.pose[entity, region].astype(int))
 
-    def _row_names(self, entities: tuple[str, ...], region: np.ndarray) -> tuple[str, ...]:
+    def row_names(self, entities: tuple[str, ...], region: np.ndarray) -> tuple[str, ...]:
         """``"human:<entity>:<region>"`` per row; fixed with three Jacobians, so built once."""
         cached = self._names.get(entities)
         if cached is None:
             table = np.array([[f"human:{e}:{r}" for r in REGIONS] for e in entities], dtype=object)
-            cached = self._names[entities] = (table, tuple(table[:, self._active].ravel().tolist()))
+            cached = self._names[entities] = (table, tuple(table[:, self.active_regions].ravel().tolist()))
         table, fixed = cached
         if not self.one_jacobian:
             return fixed
         return tuple(table[np.arange(len(entities)), region].tolist())
 
     def _tiled(self, n_entities: int) -> np.ndarray:
-        if self._region_rows is None or self._region_rows.shape[0] != n_entities * self._active.size:
-            self._region_rows = np.tile(self._active, n_entities)
+        if self._region_rows is None or self._region_rows.shape[0] != n_entities * self.active_regions.size:
+            self._region_rows = np.tile(self.active_regions, n_entities)
         return self._region_rows
 
 
@@ -307,14 +307,22 @@ class FloorConstraint:
         """Rows for entity positions ``(E, 3)`` and translation Jacobians ``(E, 3, 7)``."""
         return -entity_jacobians[:, 2, :], self.eta * (positions[:, 2] - self.height)
 
+    def names(self, entities: tuple[str, ...]) -> tuple[str, ...]:
+        """``"floor:<entity>"`` per row."""
+        return self._cached(entities)[0]
+
     def compute(self, state: TickState) -> Rows:
         g, h = self.compute_rows(state.positions, state.entity_jacobians)
-        cached = self._names.get(state.entities)
+        names, ones, no_pose = self._cached(state.entities)
+        return Rows(g, h, names, ones, no_pose)
+
+    def _cached(self, entities: tuple[str, ...]) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+        """The names, scales and poses of the rows, the same every tick: built once."""
+        cached = self._names.get(entities)
         if cached is None:
-            n = len(state.entities)
+            n = len(entities)
             ones, no_pose = np.ones(n), np.full(n, -1)
             ones.setflags(write=False)
             no_pose.setflags(write=False)
-            cached = self._names[state.entities] = (tuple(f"floor:{e}" for e in state.entities), ones, no_pose)
-        names, ones, no_pose = cached
-        return Rows(g, h, names, ones, no_pose)
+            cached = self._names[entities] = (tuple(f"floor:{e}" for e in entities), ones, no_pose)
+        return cached

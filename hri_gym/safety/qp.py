@@ -70,9 +70,13 @@ class FilterProblem:
             object.__setattr__(self, "row_pose", np.full(m, -1))
 
     def violation(self, x: np.ndarray) -> float:
-        """Largest constraint violation of ``x`` (0 when feasible)."""
-        worst = max((self.G @ x - self.h).max(initial=0.0), (self.lower - x).max(), (x - self.upper).max())
-        return max(float(worst), 0.0)
+        """Largest constraint violation of ``x`` (0 when feasible; NaN when ``x`` or the
+        problem has a NaN), in one compiled pass (:meth:`violation_reference` in numpy)."""
+        return float(_violation(self.G, self.h, self.lower, self.upper, np.asarray(x, dtype=float)))
+
+    def violation_reference(self, x: np.ndarray) -> float:
+        """:meth:`violation` in numpy (the tests hold the compiled pass to it)."""
+        return float(np.concatenate((self.G @ x - self.h, self.lower - x, x - self.upper)).max(initial=0.0))
 
     def active(self, x: np.ndarray, tol: float = 1e-6) -> np.ndarray:
         """``(m,)`` True for rows that hold with equality at ``x``."""
@@ -81,6 +85,25 @@ class FilterProblem:
     def n_active(self, x: np.ndarray, tol: float = 1e-6) -> int:
         """How many rows hold with equality at ``x`` (``active(x).sum()`` in one compiled pass)."""
         return int(_n_active(self.G, self.h, np.asarray(x, dtype=float), tol))
+
+
+@numba.njit(cache=True, nogil=True)
+def _violation(g, h, lower, upper, x):  # pragma: no cover - compiled; held to violation_reference
+    worst = 0.0
+    for i in range(g.shape[0]):
+        s = 0.0
+        for j in range(x.shape[0]):
+            s += g[i, j] * x[j]
+        d = s - h[i]
+        if np.isnan(d):
+            return np.nan
+        worst = max(worst, d)
+    for j in range(x.shape[0]):
+        below, above = lower[j] - x[j], x[j] - upper[j]
+        if np.isnan(below) or np.isnan(above):
+            return np.nan
+        worst = max(worst, below, above)
+    return worst
 
 
 @numba.njit(cache=True, nogil=True)

@@ -13,6 +13,7 @@ from hri_gym.constants import DEFAULT_D_SAFE
 from hri_gym.humans.prediction import Predictor
 from hri_gym.humans.skeleton import REGIONS
 from hri_gym.robot.model import RobotModel
+from hri_gym.safety.assembly import CAP_MARGIN, default_rows
 from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, Rows
 from hri_gym.safety.guard import GuardedController, TickState
 from hri_gym.safety.person import PersonTracker
@@ -144,6 +145,7 @@ class VFIController(GuardedController):
             self.human_constraint, FloorConstraint(cfg.floor_height, cfg.floor_gain),
         ]
         self._eye = np.eye(robot.limits.qd_max.shape[0])
+        self._names: dict[tuple[str, ...], tuple[str, ...]] = {}  # row names per entity tuple
         super().__init__(robot, dict(cfg.d_safe), cfg.entities, dt, person, cfg.joint_range_gain)
 
     def reset(self) -> None:
@@ -157,10 +159,37 @@ class VFIController(GuardedController):
     # -- the problem ------------------------------------------------------------------------
 
     def build_problem(self, state: TickState) -> FilterProblem:
-        """The QP of one tick (thesis eq. 5.13) for a state that passed the guard."""
+        """The QP of one tick (thesis eq. 5.13) for a state that passed the guard: the rows of
+        the default constraints in compiled passes (:mod:`hri_gym.safety.assembly`), the same
+        numbers as :meth:`build_problem_reference`; other constraint lists go through it."""
+        human, floor = self.constraints if len(self.constraints) == 2 else (None, None)
+        if type(human) is not HumanDistanceConstraint or type(floor) is not FloorConstraint:
+            return self.build_problem_reference(state)
+        full = state.full
+        g, h, scale, pose, region = default_rows(
+            human, floor, state, full.lower, full.upper, self.config.on_infeasible == "stop",
+        )
+        names = self._names.get(state.entities) if not human.one_jacobian else None
+        if names is None:
+            names = human.row_names(state.entities, region) + floor.names(state.entities)
+            if not human.one_jacobian:
+                self._names[state.entities] = names
+        p, c = self._objective(state)
+        return FilterProblem(
+            P=p, c=c, G=g, h=h, lower=full.lower, upper=full.upper, row_names=names, row_scale=scale, row_pose=pose,
+        )
+
+    def build_problem_reference(self, state: TickState) -> FilterProblem:
+        """:meth:`build_problem` through the constraint classes one by one (any list of them)."""
         rows = [c.compute(state) for c in self.constraints]
-        entities = state.entities
-        j_t = state.entity_jacobians[0] if entities[0] == "ee" else self.robot.frame_jacobian("ee")
+        p, c = self._objective(state)
+        problem = _problem(p, c, rows, state)
+        return _capped(problem) if self.config.on_infeasible == "stop" else problem
+
+    def _objective(self, state: TickState) -> tuple[np.ndarray, np.ndarray]:
+        """``P`` and ``c`` of eq. 5.13: closest to the nominal in the metric ``J_t^T J_t +
+        lambda I`` (the identity in joint mode), or the thesis's Cartesian objective."""
+        j_t = state.entity_jacobians[0] if state.entities[0] == "ee" else self.robot.frame_jacobian("ee")
         lam = self.config.damping
         if self.config.objective == "thesis" and state.v_nominal is not None:
             w = j_t.T @ j_t + lam * self._eye
@@ -168,8 +197,7 @@ class VFIController(GuardedController):
         else:
             w = (j_t.T @ j_t + lam * self._eye) if state.v_nominal is not None else self._eye
             c = -2.0 * (w @ state.nominal)
-        problem = _problem(2.0 * w, c, rows, state)
-        return _capped(problem) if self.config.on_infeasible == "stop" else problem
+        return 2.0 * w, c
 
     # -- the tick ---------------------------------------------------------------------------
 
@@ -259,7 +287,7 @@ def _capped(problem: FilterProblem) -> FilterProblem:
     limited = problem.h < reachable
     if not limited.any():
         return problem
-    return replace(problem, h=np.where(limited, reachable + 1e-9, problem.h))
+    return replace(problem, h=np.where(limited, reachable + CAP_MARGIN, problem.h))
 
 
 _JOINED_NAMES: dict[tuple[tuple[str, ...], ...], tuple[str, ...]] = {}

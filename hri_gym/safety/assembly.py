@@ -1,0 +1,96 @@
+"""The tick's inequality rows ``G qd <= h`` in two compiled passes around one product.
+
+:meth:`~hri_gym.safety.vfi.VFIController.build_problem` runs this for its default
+constraints, the person's (:class:`~hri_gym.safety.constraints.HumanDistanceConstraint`) and
+the floor's (:class:`~hri_gym.safety.constraints.FloorConstraint`), in that order, each row cut
+to what the joint box reaches in ``on_infeasible="stop"`` mode (``vfi._capped``). Per tick the
+constraint classes, one by one, cost more in Python objects than in arithmetic;
+:meth:`~hri_gym.safety.vfi.VFIController.build_problem_reference` still runs them, and
+``tests/test_safety_kernels.py`` holds the two to the bit.
+
+The person's rows' Jacobian product stays numpy's ``matmul`` between the passes: a compiled
+loop rounds differently (numpy's product may fuse multiply and add), and these numbers reach
+the solver and then the physics.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+
+from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, _human_rows_kernel
+
+if TYPE_CHECKING:
+    from hri_gym.safety.guard import TickState
+
+__all__ = ["default_rows"]
+
+#: How far above what the box reaches a cut row's ``h`` is set (rows/s): the best vertex
+#: then holds it despite the rounding of the product.
+CAP_MARGIN = 1e-9
+
+
+def default_rows(
+    human: HumanDistanceConstraint, floor: FloorConstraint, state: TickState,
+    lower: np.ndarray, upper: np.ndarray, cap: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``G`` ``(m, 7)``, ``h``, ``scale``, ``pose`` ``(m,)`` (as :class:`Rows` defines them)
+    and the region of each of the person's rows, for ``human`` then ``floor`` at ``state``;
+    ``cap``: each row cut to the joint box ``[lower, upper]`` (rad/s)."""
+    critical, jac = state.critical, state.entity_jacobians
+    n_e, n_j = jac.shape[0], jac.shape[-1]
+    k = human.n_rows(n_e)
+    m = k + n_e
+    grad, h, scale = np.empty((k, 3)), np.empty(m), np.empty(m)
+    region, pose = np.empty(k, dtype=np.int64), np.empty(m, dtype=np.int64)
+    _rows_pass(
+        critical.distance, critical.d_safe, critical.margin, critical.direction, critical.case,
+        critical.velocity, critical.pose, human.active_regions, human.eta_d, human.one_jacobian, human.use_zeta,
+        human.MIN_SCALE_DISTANCE, state.positions, floor.height, floor.eta, grad, h, scale, region, pose,
+    )
+    product = np.matmul(grad.reshape(n_e, k // n_e, 3), jac).reshape(k, n_j)
+    g = np.empty((m, n_j))
+    _finish_pass(product, jac, lower, upper, cap, g, h)
+    return g, h, scale, pose, region
+
+
+@numba.njit(cache=True, nogil=True)
+def _rows_pass(  # pragma: no cover - compiled; held to build_problem_reference by the tests
+    distance, d_safe, margin, direction, case, velocity, pose, active, eta, one_jacobian, use_zeta,
+    min_scale, positions, floor_height, floor_eta, grad, h, scale, region, pose_out,
+):
+    """The person's rows' gradients, ``h``, scale and pose (:func:`_human_rows_kernel`) in
+    the first ``k``, then the floor's ``h`` (scale 1, no pose) per entity."""
+    k = grad.shape[0]
+    _human_rows_kernel(
+        distance, d_safe, margin, direction, case, velocity, pose, active, eta, one_jacobian,
+        use_zeta, min_scale, grad, h[:k], scale[:k], region, pose_out[:k],
+    )
+    for e in range(positions.shape[0]):
+        h[k + e] = floor_eta * (positions[e, 2] - floor_height)
+        scale[k + e] = 1.0
+        pose_out[k + e] = -1
+
+
+@numba.njit(cache=True, nogil=True)
+def _finish_pass(product, jac, lower, upper, cap, g, h):  # pragma: no cover - compiled
+    """``g``: the person's rows ``-product``, then the floor's ``-J_z``; with ``cap``, each
+    ``h`` below what the box reaches (``sum_j min(g_j lower_j, g_j upper_j)``, summed in
+    numpy's order) raised to it plus :data:`CAP_MARGIN`."""
+    k, n_j = product.shape
+    for i in range(k):
+        for j in range(n_j):
+            g[i, j] = -product[i, j]
+    for e in range(jac.shape[0]):
+        for j in range(n_j):
+            g[k + e, j] = -jac[e, 2, j]
+    if not cap:
+        return
+    for i in range(g.shape[0]):
+        reach = 0.0
+        for j in range(n_j):
+            reach += min(g[i, j] * lower[j], g[i, j] * upper[j])
+        if h[i] < reach:
+            h[i] = reach + CAP_MARGIN
