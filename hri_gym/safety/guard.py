@@ -281,9 +281,16 @@ class GuardedController(ABC):
         (for benchmarks and tests that build the problem directly)."""
         s = self.state
         s.q, s.qd_previous = np.asarray(q, dtype=float), np.asarray(qd_previous, dtype=float)
-        s.physical, s.full = self.bounds(s.q, s.qd_previous)
         s.nominal = np.asarray(nominal, dtype=float)
         s.v_nominal = None if v_nominal is None else np.asarray(v_nominal, dtype=float)
+        bounds = np.empty((4, N_ARM))  # bounds() in the guard's compiled pass where it runs
+        if s.q.shape == s.qd_previous.shape == (N_ARM,) and _guard_kernel(
+            s.q, s.qd_previous, _REST, _EMPTY, self._qd_max, self._qdd_step, self._q_min, self._q_max,
+            self.range_limit.gain, RANGE_TOLERANCE, bounds,
+        ) != _NOT_FINITE:  # (a q that is not finite stops the kernel before the range bounds)
+            s.physical, s.full = JointBounds(bounds[0], bounds[1]), JointBounds(bounds[2], bounds[3])
+        else:
+            s.physical, s.full = self.bounds(s.q, s.qd_previous)
         self._locate(obstacle)
         return s
 
@@ -294,6 +301,7 @@ class GuardedController(ABC):
 
 
 _EMPTY = np.zeros(0)
+_REST = np.zeros(N_ARM)  # a nominal that passes the kernel's check, where prepare() has no need of it
 _NOT_FINITE, _OUT_OF_LIMITS, _NOMINAL_NOT_FINITE = 1, 2, 3
 
 
