@@ -184,7 +184,11 @@ def test_wall_clock_thread_then_unplugged_camera_reads_as_covered():
         assert seen.time <= t + 1e-9
         np.testing.assert_allclose(seen.positions, CAM.to_world(true_skeleton(points)), atol=0.01)
         assert camera.failed.wait(5)
-        time.sleep(0.15)
+        deadline = time.monotonic() + 5  # the reading thread records the error when scheduled
+        while human.error is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        time.sleep(0.15)  # longer than the timeout since the last frame
         gone = human.observe(time.monotonic() - t0)
         assert gone.camera_covered and isinstance(human.error, CameraError)
     finally:

@@ -135,8 +135,10 @@ def _pub_sub(clock=time.monotonic):
 
 
 def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
-    offset = [0.0]
-    pub, sub = _pub_sub(lambda: time.monotonic() + offset[0])
+    # The subscriber's clock moves only when the test says: however long a loaded machine
+    # takes to drain the queue, the flood stays within timeout_s until the test moves past it.
+    clock = [0.0]
+    pub, sub = _pub_sub(lambda: clock[0])
     try:
         for _ in range(200):  # queued faster than read
             pub._socket.send_multipart([TOPIC_COVERED, b"[]"])
@@ -159,7 +161,7 @@ def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
             if sub.n_messages + sub.bad_messages != seen:
                 quiet_since = time.monotonic()
         assert sub.flooding, "stale for timeout_s after the last flooded poll"
-        offset[0] += 0.6
+        clock[0] += 0.6  # past timeout_s (0.5 s) after the last flooded poll
         flooded = sub.flooded_polls
         pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
         deadline = time.monotonic() + 5
