@@ -227,6 +227,13 @@ def test_process_pool_matches_inline(tiny: Path, tmp_path: Path) -> None:
     importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install 'ray>=2.9')"
 )
 def test_ray_backend_matches_process_pool(tiny: Path, tmp_path: Path) -> None:
+    import ray
+
+    try:  # a container may not let Ray start (shared memory, process limits): that is not ours
+        ray.init(num_cpus=1, include_dashboard=False)
+    except Exception as err:
+        pytest.skip(f"Ray does not start on this machine: {type(err).__name__}: {err}")
+    ray.shutdown()
     a, b = tmp_path / "pool", tmp_path / "ray"
     assert (
         suite.main([str(tiny), "--seeds", "1", "--out", str(a), "--workers", "2", "--no-plots"])

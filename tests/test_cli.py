@@ -1,7 +1,6 @@
 """The `hri-gym` command: the main job's outputs, listings and error messages."""
 
 import csv
-import os
 
 import numpy as np
 import pytest
@@ -9,7 +8,7 @@ import pytest
 from hri_gym.cli import main
 
 
-def test_run_writes_plot_csv_and_video(tmp_path, capsys):
+def test_run_writes_plot_csv_and_video(tmp_path, capsys, offscreen_rendering):
     code = main(["run", "--seconds", "1.0", "--out", str(tmp_path), "--video-fps", "10"])
     assert code == 0
     out = capsys.readouterr().out
@@ -56,8 +55,9 @@ def test_data_list_reports_a_missing_folder(tmp_path, capsys):
     assert "HRI_GYM_DATA" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(not os.environ.get("HRI_GYM_DATA"), reason="HRI_GYM_DATA is not set")
-def test_data_list_and_a_recorded_episode(tmp_path, capsys):
+def test_data_list_and_a_recorded_episode(tmp_path, capsys, recorded_clips):
+    if "buetepage/waving/pair_1_rec_0_user_1" not in recorded_clips or not any(c.startswith("thumm/") for c in recorded_clips):
+        pytest.skip("needs both recorded data sets")
     assert main(["data", "list"]) == 0
     clips = capsys.readouterr().out.split()
     assert any(c.startswith("buetepage/") for c in clips) and any(c.startswith("thumm/") for c in clips)

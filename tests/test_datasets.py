@@ -611,6 +611,16 @@ class _FakeGitHub:
         return {"sha": sha, "tree": entries, "truncated": False}
 
 
+@pytest.fixture(autouse=True)
+def _no_proxy(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fake servers listen on 127.0.0.1: a machine's proxy must not be asked for them."""
+    for name in ("http_proxy", "https_proxy", "all_proxy"):
+        monkeypatch.delenv(name, raising=False)
+        monkeypatch.delenv(name.upper(), raising=False)
+    monkeypatch.setenv("no_proxy", "127.0.0.1,localhost")
+    monkeypatch.setenv("NO_PROXY", "127.0.0.1,localhost")
+
+
 @pytest.fixture
 def fake_github() -> Iterator[tuple[_FakeGitHub, str]]:
     gh = _FakeGitHub()

@@ -264,7 +264,7 @@ def test_extra_robot_entities_are_measured():
         assert info["distance"][region] == pytest.approx(min(per[e][region] for e in per))
 
 
-def test_render_rgb_array():
+def test_render_rgb_array(offscreen_rendering):
     env = StaticTargetEnv(human=far_person(), render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
     frame = env.render()
@@ -289,9 +289,10 @@ def test_pick_and_place_sequencer_shuttles_the_cube():
     np.testing.assert_allclose(info["cube_position"], env.props.pick, atol=0.03)
 
 
-@pytest.mark.skipif(not __import__("os").environ.get("HRI_GYM_DATA"), reason="HRI_GYM_DATA is not set")
 @pytest.mark.parametrize("clip", ["thumm/HumanRobotHandover/3", "buetepage/shaking/pair_0_rec_1_user_1"])
-def test_recorded_people_stand_on_the_floor_beside_the_table(clip):
+def test_recorded_people_stand_on_the_floor_beside_the_table(clip, recorded_clips):
+    if clip not in recorded_clips:
+        pytest.skip(f"{clip} is not in the data folder")
     env = gym.make("hri_gym/StaticTarget-v0", human=clip)
     _, info = env.reset(seed=0)
     for _ in range(20):

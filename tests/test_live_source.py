@@ -154,10 +154,11 @@ class _LiveCamera(FrameSource):
         self.fail_after = fail_after
         self.k = 0
         self.failed = threading.Event()
+        self.may_fail = threading.Event()  # set by the test once it has seen a frame
 
     def read(self, timeout_s=1.0):
         time.sleep(0.01)
-        if self.k >= self.fail_after:
+        if self.k >= self.fail_after and self.may_fail.is_set():
             self.failed.set()
             raise CameraError("the camera was unplugged")
         color, depth = self.frames[self.k % len(self.frames)]
@@ -183,6 +184,7 @@ def test_wall_clock_thread_then_unplugged_camera_reads_as_covered():
         t = time.monotonic() - t0
         assert seen.time <= t + 1e-9
         np.testing.assert_allclose(seen.positions, CAM.to_world(true_skeleton(points)), atol=0.01)
+        camera.may_fail.set()  # unplugged only now: a slow start cannot miss every frame
         assert camera.failed.wait(5)
         deadline = time.monotonic() + 5  # the reading thread records the error when scheduled
         while human.error is None:

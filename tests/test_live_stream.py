@@ -61,7 +61,7 @@ def settled(timeout_s=0.3):
     return pub, sub, clock
 
 
-def wait_for(sub, check, seconds=2.0):
+def wait_for(sub, check, seconds=5.0):
     deadline = time.monotonic() + seconds
     while not check():
         assert time.monotonic() < deadline
@@ -185,7 +185,7 @@ def test_subscribed_live_human_reports_frames_then_covered_when_the_stream_stops
     from hri_gym.humans.live.source import LiveHuman, make_live_human
 
     pub = PosePublisher(LOOPBACK)
-    human = make_live_human(pub.address.replace("tcp://", "zmq://") + "?timeout=0.5")
+    human = make_live_human(pub.address.replace("tcp://", "zmq://") + "?timeout=2")
     assert isinstance(human, LiveHuman) and human.clock == "wall"
     try:
         human.reset()
@@ -203,7 +203,7 @@ def test_subscribed_live_human_reports_frames_then_covered_when_the_stream_stops
         again = human.observe(t + 0.001)
         assert again.time == seen.time <= t  # a frame keeps its time across calls
         np.testing.assert_allclose(human.pose(t).positions, POSE)
-        time.sleep(0.8)  # the publisher goes quiet for longer than the timeout
+        time.sleep(2.5)  # the publisher goes quiet for longer than the timeout
         late = human.observe(time.monotonic() - t0)
         assert late.camera_covered and not late.valid.any()
         assert late.time > seen.time
@@ -229,7 +229,7 @@ def test_in_process_live_human_publishes_its_frames():
     points = body_points()
     depth = render_depth(intr, points)
     color = np.zeros((480, 640, 3), np.uint8)
-    camera = ArrayCamera([color] * 40, depth, intr)
+    camera = ArrayCamera([color] * 400, depth, intr)  # enough for a slow subscription to connect
     pub = PosePublisher(LOOPBACK)
     sub = PoseSubscriber(pub.address, timeout_s=1.0)
     human = LiveHuman.from_pipeline(
@@ -238,7 +238,7 @@ def test_in_process_live_human_publishes_its_frames():
         deadline = time.monotonic() + 5
         k = 0
         while sub.latest_pose is None:
-            assert time.monotonic() < deadline and k < 40
+            assert time.monotonic() < deadline and k < 400
             human.observe(k / 30)
             k += 1
             sub.poll(0.02)

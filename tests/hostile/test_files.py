@@ -44,6 +44,8 @@ def test_a_huge_last_timestamp_is_a_clear_error_fast_and_small(tmp_path, last_ti
     lines[-1] = with_time(lines[-1], last_time)
     path.write_text("".join(lines))
     n_lines = len(lines)
+    with pytest.raises(ValueError):  # once untimed: the first env build imports and compiles
+        gym.make("hri_gym/StaticTarget-v0", human=str(path))
     tracemalloc.start()
     start = time.perf_counter()
     try:

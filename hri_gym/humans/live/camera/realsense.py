@@ -39,7 +39,7 @@ __all__ = ["COLOR_FORMATS", "RealSenseCamera", "import_realsense", "record_sessi
 COLOR_FORMATS: dict[str, tuple[int, int, int]] = {"rgb8": (0, 1, 2), "bgr8": (2, 1, 0)}
 #: After a session file's playback has stopped, how long (s) to wait for frames still on their
 #: way through the pipeline's queues before calling the file ended.
-_END_GRACE_S = 0.15
+_END_GRACE_S = 0.5  # a loaded machine delivers the last frames late (0.15 s was short)
 
 
 def import_realsense() -> Any:
