@@ -138,3 +138,13 @@ def test_violation_matches_reference() -> None:
         problem = FilterProblem(P=np.eye(7), c=np.zeros(7), G=g, h=h, lower=lower, upper=upper)
         fast, ref = problem.violation(x), problem.violation_reference(x)
         assert (np.isnan(fast) and np.isnan(ref)) or abs(fast - ref) <= TOL * (1.0 + abs(ref)), (fast, ref)
+
+
+def test_compiled_passes_refuse_a_point_of_the_wrong_size() -> None:
+    problem = FilterProblem(P=np.eye(7), c=np.zeros(7), G=np.ones((2, 7)), h=np.zeros(2),
+                            lower=-np.ones(7), upper=np.ones(7))
+    for bad in (np.zeros(6), np.zeros(8), np.zeros((7, 1))):
+        with pytest.raises(ValueError, match=r"x must have shape \(7,\)"):
+            problem.violation(bad)
+        with pytest.raises(ValueError, match=r"x must have shape \(7,\)"):
+            problem.n_active(bad)

@@ -27,8 +27,8 @@ if TYPE_CHECKING:
 
 __all__ = ["default_rows"]
 
-#: How far above what the box reaches a cut row's ``h`` is set (rows/s): the best vertex
-#: then holds it despite the rounding of the product.
+#: How far above what the box reaches a cut row's ``h`` is set (in the row's own units): the
+#: best vertex of the box then holds the row despite the rounding of the product.
 CAP_MARGIN = 1e-9
 
 

@@ -72,7 +72,7 @@ class FilterProblem:
     def violation(self, x: np.ndarray) -> float:
         """Largest constraint violation of ``x`` (0 when feasible; NaN when ``x`` or the
         problem has a NaN), in one compiled pass (:meth:`violation_reference` in numpy)."""
-        return float(_violation(self.G, self.h, self.lower, self.upper, np.asarray(x, dtype=float)))
+        return float(_violation(self.G, self.h, self.lower, self.upper, self._point(x)))
 
     def violation_reference(self, x: np.ndarray) -> float:
         """:meth:`violation` in numpy (the tests hold the compiled pass to it)."""
@@ -84,7 +84,14 @@ class FilterProblem:
 
     def n_active(self, x: np.ndarray, tol: float = 1e-6) -> int:
         """How many rows hold with equality at ``x`` (``active(x).sum()`` in one compiled pass)."""
-        return int(_n_active(self.G, self.h, np.asarray(x, dtype=float), tol))
+        return int(_n_active(self.G, self.h, self._point(x), tol))
+
+    def _point(self, x: np.ndarray) -> np.ndarray:
+        """``x`` as the compiled passes read it (they do not check bounds: this does)."""
+        point = np.asarray(x, dtype=float)
+        if point.shape != self.c.shape:
+            raise ValueError(f"x must have shape {self.c.shape} (one value per variable); got {point.shape}")
+        return point
 
 
 @numba.njit(cache=True, nogil=True)
