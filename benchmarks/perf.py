@@ -12,7 +12,7 @@ end-effector as the robot entity. Rows:
   (:func:`hri_gym.humans.prediction.pretrained`): one ``env.step`` over its control ticks;
 - the geometry query (one robot point against the current + 50 predicted poses);
 - the QP solve per backend on the problems of a closed-loop filter run, and the largest
-  difference between the backends' answers;
+  difference of each backend's answers from daqp's;
 - the filter tick (:class:`~hri_gym.safety.VFIController` alone, closed loop, ``bench_filter.py``)
   and, side by side, our tick and DQ Robotics' build of the same problem
   (``bench_filter_dqrobotics.py``; needs ``dqrobotics``), with the largest answer difference;
@@ -214,8 +214,9 @@ def filter_problems(ticks: int) -> list[Any]:
 
 
 def time_backends(problems: list[Any]) -> tuple[dict[str, float], float, int]:
-    """Median solve time (us) per backend over ``problems``, the largest difference of the
-    backends' answers where both solved, and the problems with unequal reports."""
+    """Median solve time (us) per backend over ``problems``, the largest difference of each
+    backend's answers from daqp's (exact) where both solved, and the problems where a backend's
+    report differs from daqp's."""
     from hri_gym.safety.qp import BACKENDS, QPSolver
 
     times: dict[str, float] = {}
@@ -229,12 +230,12 @@ def time_backends(problems: list[Any]) -> tuple[dict[str, float], float, int]:
         answers[backend] = sols
         times[backend] = 1e6 * float(np.median([s.solve_time for s in sols])) if sols else float("nan")
     diff, unequal = 0.0, 0
-    a, b = answers[BACKENDS[0]], answers[BACKENDS[1]]
-    for sa, sb in zip(a, b, strict=True):
-        if sa.status != sb.status:
-            unequal += 1
-        elif sa.found:
-            diff = max(diff, float(np.abs(sa.x - sb.x).max()))
+    for backend in BACKENDS:
+        for sa, sb in zip(answers[backend], answers["daqp"], strict=True):
+            if sa.status != sb.status:
+                unequal += 1
+            elif sa.found:
+                diff = max(diff, float(np.abs(sa.x - sb.x).max()))
     return times, diff, unequal
 
 

@@ -79,7 +79,7 @@ def _parser() -> argparse.ArgumentParser:
     # Validated by FilterConfig (one list of the options), reported as a clear error.
     run.add_argument("--on-infeasible", default="relax",
                      help="with --filter: when the QP has no solution, 'relax' the distance rows (default) or 'stop' (the thesis)")
-    run.add_argument("--solver", default="piqp", help="with --filter: the QP backend, 'piqp' (default) or 'daqp' (about twice as fast)")
+    run.add_argument("--solver", default="piqp", help="with --filter: the QP backend, 'piqp' (default), 'daqp' (about twice as fast) or 'goldfarb_idnani' (compiled, about four times)")
 
     sub.add_parser("scenarios", help="list the scripted human scenarios")
 

@@ -184,9 +184,11 @@ def test_relaxed_command_never_nearer_than_the_stop_after_one_tick(offset, previ
 # ---------------------------------------------------------------------------------------------
 
 
-def test_piqp_and_daqp_agree_on_the_filters_problems() -> None:
-    """20 random ticks near a person (some infeasible from the acceleration limit): the two
-    backends find the same ones solvable, with the same solution, and report the rest the same."""
+@pytest.mark.parametrize("backend", [b for b in BACKENDS if b != "daqp"])
+def test_the_backends_agree_on_the_filters_problems(backend) -> None:
+    """20 random ticks near a person (some infeasible from the acceleration limit): each
+    backend finds the same ones solvable as daqp, with the same solution, and reports the rest
+    the same."""
     solved = 0
     for seed in range(20):
         rng = np.random.default_rng(seed)
@@ -199,7 +201,7 @@ def test_piqp_and_daqp_agree_on_the_filters_problems() -> None:
         nominal = np.linalg.pinv(ROBOT.frame_jacobian("ee", q)) @ (-0.4 * direction)
         tick = make_tick(body, nominal=nominal, previous=rng.uniform(-0.2, 0.2, 7), q=q)
         problem = filt.build_problem(filt.state_at(tick))
-        a, b = QPSolver("piqp").solve(problem), QPSolver("daqp").solve(problem)
+        a, b = QPSolver(backend).solve(problem), QPSolver("daqp").solve(problem)
         assert a.found == b.found, (seed, a.status, b.status)
         if a.found:
             solved += 1

@@ -1,8 +1,9 @@
-"""The filter's quadratic program: its data, two interchangeable solvers, the typed solution.
+"""The filter's quadratic program: its data, three interchangeable solvers, the typed solution.
 
 Backends (``QPSolver(backend=...)``): ``"piqp"`` (interior point, one dense solver reused
-across ticks with ``update()``) and ``"daqp"`` (dual active set, exact on small dense
-problems). Both report the same way: :attr:`QPSolution.status` is one of ``"solved"``,
+across ticks with ``update()``), ``"daqp"`` (dual active set, exact on small dense problems)
+and ``"goldfarb_idnani"`` (dual active set in compiled code, :mod:`hri_gym.safety.dense_qp`:
+no library call, and compiled code can call it). All report the same way: :attr:`QPSolution.status` is one of ``"solved"``,
 ``"infeasible"``, ``"max_iter"`` or ``"failed"``, the backend's own status in ``raw_status``.
 """
 
@@ -15,8 +16,10 @@ from typing import ClassVar
 import numba
 import numpy as np
 
+from hri_gym.safety.dense_qp import solve_dense
+
 #: The QP backends :class:`QPSolver` can use.
-BACKENDS = ("piqp", "daqp")
+BACKENDS = ("piqp", "daqp", "goldfarb_idnani")
 
 SOLVED = "solved"
 INFEASIBLE = "infeasible"
@@ -227,9 +230,10 @@ class QPSolver:
     """Solves :class:`FilterProblem` with one backend.
 
     Args:
-        backend: ``"piqp"`` or ``"daqp"``.
+        backend: ``"piqp"``, ``"daqp"`` or ``"goldfarb_idnani"``.
         tolerance: largest constraint violation accepted on the returned point.
-        max_iter: iteration limit; ``None`` for the backend's own (piqp 40, daqp 1000).
+        max_iter: iteration limit; ``None`` for the backend's own (piqp 40, the active-set
+            ones 1000).
             Reaching it is status ``"max_iter"``.
 
     A solver keeps the backend's state between calls (piqp's factorisation), so make one per
@@ -243,7 +247,10 @@ class QPSolver:
         self.backend = backend
         self.tolerance = float(tolerance)
         self.max_iter = int(max_iter if max_iter is not None else (40 if backend == "piqp" else 1000))
-        self._impl = _Piqp(self.max_iter) if backend == "piqp" else _Daqp(self.max_iter)
+        self._impl: _Piqp | _Daqp | _GoldfarbIdnani = (
+            _Piqp(self.max_iter) if backend == "piqp"
+            else _Daqp(self.max_iter) if backend == "daqp" else _GoldfarbIdnani(self.max_iter)
+        )
 
     def solve(self, problem: FilterProblem) -> QPSolution:
         start = time.perf_counter()
@@ -265,6 +272,27 @@ class QPSolver:
             iterations=iterations,
             violation=violation,
         )
+
+
+class _GoldfarbIdnani:
+    """The compiled dual active-set solver of :mod:`hri_gym.safety.dense_qp` (exact on small
+    dense problems; no state across ticks)."""
+
+    _STATUSES: ClassVar[dict[int, tuple[str, str]]] = {
+        0: (SOLVED, "SOLVED"), 1: (INFEASIBLE, "INFEASIBLE"), 2: (MAX_ITER, "MAX_ITER"),
+        3: (FAILED, "NOT_CONVEX"),
+    }
+
+    def __init__(self, max_iter: int) -> None:
+        self.max_iter = max_iter
+
+    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
+        x = np.empty(problem.c.shape[0])
+        code, iterations = solve_dense(
+            problem.P, problem.c, problem.G, problem.h, problem.lower, problem.upper, self.max_iter, x,
+        )
+        status, raw = self._STATUSES[int(code)]
+        return x, status, raw, int(iterations)
 
 
 def stop_command(bounds_lower: np.ndarray, bounds_upper: np.ndarray) -> np.ndarray:

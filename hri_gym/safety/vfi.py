@@ -61,12 +61,14 @@ class FilterConfig:
             ``"stop"``: stop, as the thesis does (each row first cut to what the joint box
             reaches in one tick, so that only rows that conflict with each other stop it:
             the thesis had no acceleration limit).
-        solver: the QP backend, ``"piqp"`` (default) or ``"daqp"``. daqp is about twice as
-            fast on this filter's problems and exact where piqp stops at its interior-point
-            tolerance (up to about 5e-5 rad/s off; ``hri-gym bench perf`` measures both), but
-            switching moves the benchmark's relax-heavy episodes (issue 16: 32 of the quick
-            prediction run's 96 episodes, minimum distances by up to 4 cm), so piqp stays the
-            default until the suite's published results are rerun with daqp.
+        solver: the QP backend, ``"piqp"`` (default), ``"daqp"`` or ``"goldfarb_idnani"``
+            (:mod:`hri_gym.safety.dense_qp`, compiled). The two active-set ones are exact
+            where piqp stops at its interior-point tolerance (up to about 5e-5 rad/s off), and
+            about two and four times as fast on this filter's problems (``hri-gym bench perf``
+            measures each); they agree with each other to 1e-14. Switching moves the
+            benchmark's relax-heavy episodes (issue 16: 32 of the quick prediction run's 96
+            episodes, minimum distances by up to 4 cm), so piqp stays the default until the
+            suite's published results are rerun with another.
     """
 
     d_safe: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_D_SAFE))
