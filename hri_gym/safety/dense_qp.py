@@ -20,7 +20,9 @@ solves with a positive definite matrix of at most ``n`` by ``n`` (Cholesky). A v
 constraint that no step can satisfy means the problem is infeasible.
 
 Statuses: :data:`SOLVED`, :data:`INFEASIBLE`, :data:`MAX_ITER`, :data:`NOT_CONVEX` (``P`` not
-positive definite); ``tests/test_safety_dense_qp.py`` holds the answers to daqp's and piqp's.
+positive definite) and :data:`NUMERICAL` (the active normals lost their independence in
+rounding; not seen on the filter's problems); ``tests/test_safety_dense_qp.py`` holds the
+answers to daqp's.
 """
 
 from __future__ import annotations
@@ -28,9 +30,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["INFEASIBLE", "MAX_ITER", "NOT_CONVEX", "SOLVED", "solve_dense"]
+__all__ = ["INFEASIBLE", "MAX_ITER", "NOT_CONVEX", "NUMERICAL", "SOLVED", "solve_dense"]
 
-SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX = 0, 1, 2, 3
+SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX, NUMERICAL = 0, 1, 2, 3, 4
 #: A constraint counts as violated below ``-VIOLATION_TOL (1 + |b|)``; a direction as zero when
 #: its curvature along the constraint is below ``ZERO_CURVATURE`` of the unconstrained one.
 VIOLATION_TOL, ZERO_CURVATURE = 1e-11, 1e-10
@@ -150,7 +152,7 @@ def solve_dense(p, c, g, h, lower, upper, max_iter, x):  # pragma: no cover - co
                         s += a[active[i], k] * v[k]
                     y[i] = s
                 if not _cholesky(mat[:q, :q], mat_low[:q, :q]):
-                    return NOT_CONVEX, it  # dependent normals: cannot happen in exact arithmetic
+                    return NUMERICAL, it  # dependent normals: cannot happen in exact arithmetic
                 _chol_solve(mat_low[:q, :q], y[:q], r[:q])
                 for k in range(n):
                     s = 0.0

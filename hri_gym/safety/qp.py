@@ -16,7 +16,7 @@ from typing import ClassVar
 import numba
 import numpy as np
 
-from hri_gym.safety.dense_qp import solve_dense
+from hri_gym.safety import dense_qp
 
 #: The QP backends :class:`QPSolver` can use.
 BACKENDS = ("piqp", "daqp", "goldfarb_idnani")
@@ -279,8 +279,9 @@ class _GoldfarbIdnani:
     dense problems; no state across ticks)."""
 
     _STATUSES: ClassVar[dict[int, tuple[str, str]]] = {
-        0: (SOLVED, "SOLVED"), 1: (INFEASIBLE, "INFEASIBLE"), 2: (MAX_ITER, "MAX_ITER"),
-        3: (FAILED, "NOT_CONVEX"),
+        dense_qp.SOLVED: (SOLVED, "SOLVED"), dense_qp.INFEASIBLE: (INFEASIBLE, "INFEASIBLE"),
+        dense_qp.MAX_ITER: (MAX_ITER, "MAX_ITER"), dense_qp.NOT_CONVEX: (FAILED, "NOT_CONVEX"),
+        dense_qp.NUMERICAL: (FAILED, "NUMERICAL"),
     }
 
     def __init__(self, max_iter: int) -> None:
@@ -288,7 +289,7 @@ class _GoldfarbIdnani:
 
     def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
         x = np.empty(problem.c.shape[0])
-        code, iterations = solve_dense(
+        code, iterations = dense_qp.solve_dense(
             problem.P, problem.c, problem.G, problem.h, problem.lower, problem.upper, self.max_iter, x,
         )
         status, raw = self._STATUSES[int(code)]
