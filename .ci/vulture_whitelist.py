@@ -27,6 +27,9 @@ _.close_connection  # http.server (tests/test_datasets.py)
 _.latest_frame  # humans/live/source.py: LiveHuman.latest_frame
 # Test hooks called by name: a fixture, an HTTP handler's methods, a job run in a subprocess.
 standing  # tests/conftest.py
+recorded_clips  # tests/conftest.py (skips where the data is absent)
+offscreen_rendering  # tests/conftest.py (skips where there is no offscreen GL)
+_no_proxy  # tests/test_datasets.py (autouse)
 _.log_message  # tests/test_datasets.py
 _.do_GET
 sleep_job  # tests/hostile/slow_jobs.py

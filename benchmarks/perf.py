@@ -213,10 +213,10 @@ def filter_problems(ticks: int) -> list[Any]:
     return problems
 
 
-def time_backends(problems: list[Any]) -> tuple[dict[str, float], float, int]:
+def time_backends(problems: list[Any]) -> tuple[dict[str, float], dict[str, float], int]:
     """Median solve time (us) per backend over ``problems``, the largest difference of each
-    backend's answers from daqp's (exact) where both solved, and the problems where a backend's
-    report differs from daqp's."""
+    other backend's answers from daqp's (exact) where both solved, and how many reports differ
+    from daqp's."""
     from hri_gym.safety.qp import BACKENDS, QPSolver
 
     times: dict[str, float] = {}
@@ -229,13 +229,16 @@ def time_backends(problems: list[Any]) -> tuple[dict[str, float], float, int]:
         sols = [solver.solve(p) for p in problems]
         answers[backend] = sols
         times[backend] = 1e6 * float(np.median([s.solve_time for s in sols])) if sols else float("nan")
-    diff, unequal = 0.0, 0
+    diff, unequal = {}, 0
     for backend in BACKENDS:
+        if backend == "daqp":
+            continue
+        diff[backend] = 0.0
         for sa, sb in zip(answers[backend], answers["daqp"], strict=True):
             if sa.status != sb.status:
                 unequal += 1
             elif sa.found:
-                diff = max(diff, float(np.abs(sa.x - sb.x).max()))
+                diff[backend] = max(diff[backend], float(np.abs(sa.x - sb.x).max()))
     return times, diff, unequal
 
 
@@ -363,7 +366,9 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
     r["qp_problems"] = len(problems)
     for backend, us in solve.items():
         r[f"qp_solve_{backend}_us"] = us
-    r["qp_backends_max_diff"] = diff
+    r["qp_backends_max_diff"] = max(diff.values(), default=0.0)
+    for backend, d in diff.items():
+        r[f"qp_diff_{backend}"] = d
     r["qp_backends_unequal_reports"] = unequal
     r["filter_tick_us"], r["filter_tick_stopped"] = time_filter_tick(int(3000 * scale))
     dq = time_dqrobotics(int(2000 * scale))
@@ -419,8 +424,10 @@ def table(r: dict[str, Any]) -> list[str]:
         backend = key.removeprefix("qp_solve_").removesuffix("_us")
         default = " (default)" if backend == r["default_solver"] else ""
         rows.append((f"QP solve, {backend}{default} ({r['qp_problems']} problems)", f"{r[key]:.1f} us", "", "", ""))
-    rows.append(("QP backends: largest answer difference", f"{r['qp_backends_max_diff']:.1e} rad/s",
-                 f"{r['qp_backends_unequal_reports']} unequal reports", "", ""))
+    for key in sorted(k for k in r if k.startswith("qp_diff_")):
+        rows.append((f"QP answers, {key.removeprefix('qp_diff_')} against daqp: largest difference",
+                     f"{r[key]:.1e} rad/s", "", "", ""))
+    rows.append(("QP backends: reports unlike daqp's", f"{r['qp_backends_unequal_reports']}", "", "", ""))
     rows.append(("filter tick (VFIController alone, closed loop)", f"{r['filter_tick_us']:.1f} us", "", "",
                  f"stopped {r['filter_tick_stopped']:.1%}"))
     if "dqrobotics_tick_us" in r:

@@ -8,7 +8,8 @@ import pytest
 from hri_gym.cli import main
 
 
-def test_run_writes_plot_csv_and_video(tmp_path, capsys, offscreen_rendering):
+@pytest.mark.usefixtures("offscreen_rendering")
+def test_run_writes_plot_csv_and_video(tmp_path, capsys):
     code = main(["run", "--seconds", "1.0", "--out", str(tmp_path), "--video-fps", "10"])
     assert code == 0
     out = capsys.readouterr().out

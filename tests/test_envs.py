@@ -264,7 +264,8 @@ def test_extra_robot_entities_are_measured():
         assert info["distance"][region] == pytest.approx(min(per[e][region] for e in per))
 
 
-def test_render_rgb_array(offscreen_rendering):
+@pytest.mark.usefixtures("offscreen_rendering")
+def test_render_rgb_array():
     env = StaticTargetEnv(human=far_person(), render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
     frame = env.render()

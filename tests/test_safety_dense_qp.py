@@ -118,3 +118,33 @@ def test_the_filter_in_closed_loop_runs_as_with_daqp() -> None:
         env.close()
     assert relaxed["daqp"] == relaxed["goldfarb_idnani"] > 0
     np.testing.assert_allclose(runs["goldfarb_idnani"], runs["daqp"], atol=1e-8)
+
+
+def test_nearly_parallel_rows_are_not_taken_for_dependent_ones() -> None:
+    # Two rows 9e-6 rad apart: the second is independent of the first and decides x1.
+    problem = FilterProblem(P=np.eye(2), c=np.array([-10.0, -3.0]), G=np.array([[1.0, 0.0], [1.0, 9e-6]]),
+                            h=np.array([1.0, 1.0 + 1e-5]), lower=np.full(2, -1e4), upper=np.full(2, 1e4))
+    ours, ref = QPSolver("goldfarb_idnani").solve(problem), QPSolver("daqp").solve(problem)
+    np.testing.assert_allclose(ours.x, ref.x, atol=1e-12)
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = int(rng.integers(2, 6))
+        g = rng.normal(size=(3, n))
+        g[1] = g[0] + 10.0 ** rng.uniform(-7, -4) * rng.normal(size=n)  # a nearly parallel pair
+        near = FilterProblem(P=np.eye(n), c=-5.0 * rng.normal(size=n), G=g, h=np.abs(rng.normal(size=3)),
+                             lower=-10 * np.ones(n), upper=10 * np.ones(n))
+        ours, ref = QPSolver("goldfarb_idnani").solve(near), QPSolver("daqp").solve(near)
+        assert ours.status == ref.status == "solved"
+        np.testing.assert_allclose(ours.x, ref.x, atol=1e-7)
+
+
+def test_impossible_and_open_bounds() -> None:
+    one = dict(P=np.eye(1), c=np.zeros(1), G=np.ones((1, 1)))
+    box = dict(lower=-np.ones(1), upper=np.ones(1))
+    never = FilterProblem(h=np.array([-np.inf]), **one, **box)  # x <= -inf
+    assert QPSolver("goldfarb_idnani").solve(never).status == "infeasible" == QPSolver("daqp").solve(never).status
+    open_row = FilterProblem(h=np.array([np.inf]), **one, lower=np.array([-np.inf]), upper=np.array([2.0]))
+    solution = QPSolver("goldfarb_idnani").solve(open_row)
+    assert solution.found and solution.x[0] == 0.0
+    nan = FilterProblem(h=np.array([np.nan]), **one, **box)
+    assert QPSolver("goldfarb_idnani").solve(nan).raw_status == "NOT_FINITE"

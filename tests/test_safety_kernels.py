@@ -148,3 +148,16 @@ def test_compiled_passes_refuse_a_point_of_the_wrong_size() -> None:
             problem.violation(bad)
         with pytest.raises(ValueError, match=r"x must have shape \(7,\)"):
             problem.n_active(bad)
+
+
+def test_prepare_keeps_the_bounds_of_bounds_whatever_the_previous_command() -> None:
+    robot = RobotModel.panda()
+    filt = VFIController(robot)
+    obstacle = SkeletonObstacle(0.3 * np.ones((9, 3)) + np.array([0.9, 0.0, 0.3]), d_safe_region=(0.4, 0.5, 0.6))
+    q = np.array(robot.q_home)
+    for prev in (np.full(7, 0.1), np.array([0.1, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0])):
+        state = filt.prepare(q, prev, np.zeros(7), None, obstacle)
+        physical, full = filt.bounds(q, prev)
+        for got, want in ((state.physical, physical), (state.full, full)):
+            np.testing.assert_array_equal(got.lower, want.lower)
+            np.testing.assert_array_equal(got.upper, want.upper)

@@ -3,7 +3,8 @@
 :meth:`~hri_gym.safety.vfi.VFIController.build_problem` runs this for its default
 constraints, the person's (:class:`~hri_gym.safety.constraints.HumanDistanceConstraint`) and
 the floor's (:class:`~hri_gym.safety.constraints.FloorConstraint`), in that order, each row cut
-to what the joint box reaches in ``on_infeasible="stop"`` mode (``vfi._capped``). Per tick the
+to what the joint box reaches in ``on_infeasible="stop"`` mode (as the reference does after
+assembling the problem). Per tick the
 constraint classes, one by one, cost more in Python objects than in arithmetic;
 :meth:`~hri_gym.safety.vfi.VFIController.build_problem_reference` still runs them, and
 ``tests/test_safety_kernels.py`` holds the two to the bit.
@@ -20,7 +21,7 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
-from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, _human_rows_kernel
+from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, human_rows_kernel
 
 if TYPE_CHECKING:
     from hri_gym.safety.guard import TickState
@@ -61,10 +62,10 @@ def _rows_pass(  # pragma: no cover - compiled; held to build_problem_reference 
     distance, d_safe, margin, direction, case, velocity, pose, active, eta, one_jacobian, use_zeta,
     min_scale, positions, floor_height, floor_eta, grad, h, scale, region, pose_out,
 ):
-    """The person's rows' gradients, ``h``, scale and pose (:func:`_human_rows_kernel`) in
+    """The person's rows' gradients, ``h``, scale and pose (:func:`human_rows_kernel`) in
     the first ``k``, then the floor's ``h`` (scale 1, no pose) per entity."""
     k = grad.shape[0]
-    _human_rows_kernel(
+    human_rows_kernel(
         distance, d_safe, margin, direction, case, velocity, pose, active, eta, one_jacobian,
         use_zeta, min_scale, grad, h[:k], scale[:k], region, pose_out[:k],
     )
@@ -77,8 +78,9 @@ def _rows_pass(  # pragma: no cover - compiled; held to build_problem_reference 
 @numba.njit(cache=True, nogil=True)
 def _finish_pass(product, jac, lower, upper, cap, g, h):  # pragma: no cover - compiled
     """``g``: the person's rows ``-product``, then the floor's ``-J_z``; with ``cap``, each
-    ``h`` below what the box reaches (``sum_j min(g_j lower_j, g_j upper_j)``, summed in
-    numpy's order) raised to it plus :data:`CAP_MARGIN`."""
+    ``h`` below what the box reaches (``sum_j min(g_j lower_j, g_j upper_j)``, summed from 0
+    in order: numpy's order for fewer than 8 joints, as the Panda's 7) raised to it plus
+    :data:`CAP_MARGIN`."""
     k, n_j = product.shape
     for i in range(k):
         for j in range(n_j):

@@ -180,7 +180,7 @@ class HumanDistanceConstraint:
         k = self.n_rows(n_e)
         grad, h, scale = np.empty((k, 3)), np.empty(k), np.empty(k)
         region, pose = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
-        _human_rows_kernel(
+        human_rows_kernel(
             critical.distance, critical.d_safe, critical.margin, critical.direction, critical.case,
             critical.velocity, critical.pose, self.active_regions, self.eta_d, self.one_jacobian, self.use_zeta,
             self.MIN_SCALE_DISTANCE, grad, h, scale, region, pose,
@@ -251,7 +251,7 @@ class HumanDistanceConstraint:
 
 
 @numba.njit(cache=True, nogil=True)
-def _human_rows_kernel(  # pragma: no cover - compiled; held to compute_rows_reference by the tests
+def human_rows_kernel(  # pragma: no cover - compiled; held to compute_rows_reference by the tests
     distance, d_safe, margin, direction, case, velocity, pose, active, eta, one_jacobian,
     use_zeta, min_scale, grad, h, scale, region_out, pose_out,
 ):

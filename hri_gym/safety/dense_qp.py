@@ -14,15 +14,18 @@ convex quadratic programs", Math. Programming 27, 1983): start at the unconstrai
 ``-P^-1 c``; take the most violated constraint, step along the primal direction that keeps the
 active constraints and the dual direction of their multipliers, and drop an active constraint
 whose multiplier would turn negative before the new one holds. Each addition raises the dual
-objective, so no active set repeats. The active normals stay linearly independent (a
-constraint whose normal lies in their span is added only after one is dropped), so every step
-solves with a positive definite matrix of at most ``n`` by ``n`` (Cholesky). A violated
-constraint that no step can satisfy means the problem is infeasible.
+objective, so no active set repeats after a step that moves (``max_iter`` bounds the rest).
+The active normals stay linearly independent (a constraint whose normal lies in their span is
+added only after one is dropped), so every step solves with a positive definite matrix of at
+most ``n`` by ``n`` (Cholesky). A violated constraint that no step can satisfy means the
+problem is infeasible.
 
 Statuses: :data:`SOLVED`, :data:`INFEASIBLE`, :data:`MAX_ITER`, :data:`NOT_CONVEX` (``P`` not
-positive definite) and :data:`NUMERICAL` (the active normals lost their independence in
-rounding; not seen on the filter's problems); ``tests/test_safety_dense_qp.py`` holds the
-answers to daqp's.
+positive definite), :data:`NUMERICAL` (the active normals lost their independence in
+rounding; not seen on the filter's problems) and :data:`NOT_FINITE` (a NaN or an infinite
+cost). ``tests/test_safety_dense_qp.py`` holds the answers to daqp's. A constraint holds to
+:data:`VIOLATION_TOL` (relative), where daqp accepts about 1e-6, so on rows scaled to 1e-8 the
+two can report differently; on the filter's problems they report the same.
 """
 
 from __future__ import annotations
@@ -30,12 +33,12 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["INFEASIBLE", "MAX_ITER", "NOT_CONVEX", "NUMERICAL", "SOLVED", "solve_dense"]
+__all__ = ["INFEASIBLE", "MAX_ITER", "NOT_CONVEX", "NOT_FINITE", "NUMERICAL", "SOLVED", "solve_dense"]
 
-SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX, NUMERICAL = 0, 1, 2, 3, 4
+SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX, NUMERICAL, NOT_FINITE = 0, 1, 2, 3, 4, 5
 #: A constraint counts as violated below ``-VIOLATION_TOL (1 + |b|)``; a direction as zero when
 #: its curvature along the constraint is below ``ZERO_CURVATURE`` of the unconstrained one.
-VIOLATION_TOL, ZERO_CURVATURE = 1e-11, 1e-10
+VIOLATION_TOL, ZERO_CURVATURE = 1e-11, 1e-12
 
 
 @numba.njit(cache=True, nogil=True)
@@ -76,12 +79,20 @@ def _chol_solve(low, b, out):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True)
 def solve_dense(p, c, g, h, lower, upper, max_iter, x):  # pragma: no cover - compiled
-    """The QP above into ``x`` (``(n,)``); returns ``(status, iterations)``.
+    """The QP above into ``x``; returns ``(status, iterations)``.
 
-    Constraints are taken as ``a_i^T x >= b_i``: ``-G x >= -h``, ``x >= lower``, ``-x >= -upper``
-    (an infinite bound is no constraint).
+    Shapes (not checked here, where a wrong one reads or writes out of bounds:
+    :class:`~hri_gym.safety.qp.FilterProblem` checks them): ``p`` ``(n, n)``, ``c``, ``lower``,
+    ``upper`` and ``x`` ``(n,)``, ``g`` ``(m, n)``, ``h`` ``(m,)``, all float64. ``P`` must be
+    well conditioned (the start ``-P^-1 c`` loses what rounding cancels; the filter's has
+    damping). Constraints are taken as ``a_i^T x >= b_i``: ``-G x >= -h``, ``x >= lower``,
+    ``-x >= -upper``; ``b = -inf`` (an open side) is no constraint, ``b = +inf`` one that
+    nothing satisfies, and a value that is not a number is :data:`NOT_FINITE`.
     """
     n, m = c.shape[0], h.shape[0]
+    if not (np.isfinite(p).all() and np.isfinite(c).all() and np.isfinite(g).all()
+            and not np.isnan(h).any() and not np.isnan(lower).any() and not np.isnan(upper).any()):
+        return NOT_FINITE, 0
     n_con = m + 2 * n
     a = np.zeros((n_con, n))
     b = np.empty(n_con)
@@ -119,8 +130,10 @@ def solve_dense(p, c, g, h, lower, upper, max_iter, x):  # pragma: no cover - co
         # The most violated constraint (scaled by its size, so rows in m^2/s and m/s compare).
         worst, k_add = 0.0, -1
         for i in range(n_con):
-            if is_active[i] or np.isinf(b[i]):
+            if is_active[i] or b[i] == -np.inf:
                 continue
+            if b[i] == np.inf:
+                return INFEASIBLE, it
             s = -b[i]
             for j in range(n):
                 s += a[i, j] * x[j]
@@ -130,9 +143,9 @@ def solve_dense(p, c, g, h, lower, upper, max_iter, x):  # pragma: no cover - co
             return SOLVED, it
         u[q] = 0.0
         while True:
-            it += 1
-            if it > max_iter:
+            if it >= max_iter:
                 return MAX_ITER, it
+            it += 1
             for i in range(n):  # v = P^-1 a_p
                 s = 0.0
                 for j in range(n):

@@ -284,7 +284,8 @@ class GuardedController(ABC):
         s.nominal = np.asarray(nominal, dtype=float)
         s.v_nominal = None if v_nominal is None else np.asarray(v_nominal, dtype=float)
         bounds = np.empty((4, N_ARM))  # bounds() in the guard's compiled pass where it runs
-        if s.q.shape == s.qd_previous.shape == (N_ARM,) and _guard_kernel(
+        # (The kernel's min/max pass a NaN previous command by, where bounds() keeps it.)
+        if s.q.shape == s.qd_previous.shape == (N_ARM,) and np.isfinite(s.qd_previous).all() and _guard_kernel(
             s.q, s.qd_previous, _REST, _EMPTY, self._qd_max, self._qdd_step, self._q_min, self._q_max,
             self.range_limit.gain, RANGE_TOLERANCE, bounds,
         ) != _NOT_FINITE:  # (a q that is not finite stops the kernel before the range bounds)

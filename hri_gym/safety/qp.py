@@ -3,8 +3,9 @@
 Backends (``QPSolver(backend=...)``): ``"piqp"`` (interior point, one dense solver reused
 across ticks with ``update()``), ``"daqp"`` (dual active set, exact on small dense problems)
 and ``"goldfarb_idnani"`` (dual active set in compiled code, :mod:`hri_gym.safety.dense_qp`:
-no library call, and compiled code can call it). All report the same way: :attr:`QPSolution.status` is one of ``"solved"``,
-``"infeasible"``, ``"max_iter"`` or ``"failed"``, the backend's own status in ``raw_status``.
+no library call, and compiled code can call it). All report the same way:
+:attr:`QPSolution.status` is one of ``"solved"``, ``"infeasible"``, ``"max_iter"`` or
+``"failed"``, the backend's own status in ``raw_status``.
 """
 
 from __future__ import annotations
@@ -281,7 +282,7 @@ class _GoldfarbIdnani:
     _STATUSES: ClassVar[dict[int, tuple[str, str]]] = {
         dense_qp.SOLVED: (SOLVED, "SOLVED"), dense_qp.INFEASIBLE: (INFEASIBLE, "INFEASIBLE"),
         dense_qp.MAX_ITER: (MAX_ITER, "MAX_ITER"), dense_qp.NOT_CONVEX: (FAILED, "NOT_CONVEX"),
-        dense_qp.NUMERICAL: (FAILED, "NUMERICAL"),
+        dense_qp.NUMERICAL: (FAILED, "NUMERICAL"), dense_qp.NOT_FINITE: (FAILED, "NOT_FINITE"),
     }
 
     def __init__(self, max_iter: int) -> None:

@@ -147,7 +147,6 @@ class VFIController(GuardedController):
             self.human_constraint, FloorConstraint(cfg.floor_height, cfg.floor_gain),
         ]
         self._eye = np.eye(robot.limits.qd_max.shape[0])
-        self._names: dict[tuple[str, ...], tuple[str, ...]] = {}  # row names per entity tuple
         super().__init__(robot, dict(cfg.d_safe), cfg.entities, dt, person, cfg.joint_range_gain)
 
     def reset(self) -> None:
@@ -171,11 +170,7 @@ class VFIController(GuardedController):
         g, h, scale, pose, region = default_rows(
             human, floor, state, full.lower, full.upper, self.config.on_infeasible == "stop",
         )
-        names = self._names.get(state.entities) if not human.one_jacobian else None
-        if names is None:
-            names = human.row_names(state.entities, region) + floor.names(state.entities)
-            if not human.one_jacobian:
-                self._names[state.entities] = names
+        names = human.row_names(state.entities, region) + floor.names(state.entities)
         p, c = self._objective(state)
         return FilterProblem(
             P=p, c=c, G=g, h=h, lower=full.lower, upper=full.upper, row_names=names, row_scale=scale, row_pose=pose,
