@@ -345,18 +345,20 @@ def _chest_target(positions: np.ndarray, stand_off: float) -> np.ndarray:
 def run_case(
     entities: tuple[str, ...], ticks: int, objective: str = "nominal", cartesian: bool = False,
     warmup: int = 100, name: str = "", start: float = 4.5, stand_off: float = 0.45,
+    solver: str | None = None,
 ) -> CaseResult:
     """Build and solve ``warmup + ticks`` ticks both ways (alternating which side goes first).
 
     Closed loop: a go-to-target policy drives the hand towards a point ``stand_off`` in front
     of the person's chest (0.3 m/s at most), inside the torso's safe distance; the command sent
     is our solution (the stop command when a solve fails) and the joints integrate it, so the
-    filter holds the robot on the edge of the zones with human rows active.
+    filter holds the robot on the edge of the zones with human rows active. Both sides solve
+    with ``solver`` (the filter's default backend when None).
     """
     robot = RobotModel.panda()
     config = FilterConfig(
         d_safe=DEFAULT_D_SAFE, k_sigma=0.2, entities=entities,
-        jacobians=3, objective=objective,
+        jacobians=3, objective=objective, **({} if solver is None else {"solver": solver}),
     )
     dt = 0.001
     filt = VFIController(robot, config, ConstantVelocityPredictor(sigma_rate=0.1), dt=dt)

@@ -251,15 +251,16 @@ def time_filter_tick(ticks: int) -> tuple[float, float]:
     return float(np.median(times[100:])), stopped
 
 
-def time_dqrobotics(ticks: int) -> dict[str, float] | None:
-    """Our tick against DQ Robotics' build of the same problem (None without dqrobotics)."""
+def time_dqrobotics(ticks: int, solver: str | None = None) -> dict[str, float] | None:
+    """Our tick against DQ Robotics' build of the same problem, both solved by ``solver`` (the
+    default backend when None); None without dqrobotics."""
     try:
         import dqrobotics  # noqa: F401
     except ImportError:
         return None
     from .bench_filter_dqrobotics import run_case
 
-    res = run_case(("ee",), ticks)
+    res = run_case(("ee",), ticks, solver=solver)
     ours, dq = float(np.median(res.ours)), float(np.median(res.dq))
     return {"ours_us": ours, "dq_us": dq, "speedup": dq / ours, "max_diff": res.max_dqd,
             "disagree": float(res.disagree)}
@@ -378,6 +379,13 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
         r["dq_speedup"] = dq["speedup"]
         r["dq_max_diff"] = dq["max_diff"]
         r["dq_disagree_ticks"] = dq["disagree"]
+        # The same with the compiled backend on both sides: what a solver without a library
+        # call leaves of the gap (the build's share).
+        compiled = time_dqrobotics(int(2000 * scale), solver="goldfarb_idnani")
+        assert compiled is not None
+        r["filter_tick_ours_vs_dq_compiled_qp_us"] = compiled["ours_us"]
+        r["dqrobotics_tick_compiled_qp_us"] = compiled["dq_us"]
+        r["dq_speedup_compiled_qp"] = compiled["speedup"]
     pred = time_predictors(int(2000 * scale))
     r["predictor_update_learned_us"] = pred["learned"]
     r["predictor_update_constant_us"] = pred["constant"]
@@ -434,6 +442,9 @@ def table(r: dict[str, Any]) -> list[str]:
         rows.append(("our tick, same problem as DQ Robotics", f"{r['filter_tick_ours_vs_dq_us']:.1f} us", "", "", ""))
         rows.append(("DQ Robotics' tick", f"{r['dqrobotics_tick_us']:.1f} us",
                      f"{r['dq_speedup']:.2f}x ours", "", _bar(r, "dq_speedup")))
+        rows.append(("our tick / DQ Robotics' tick, both with goldfarb_idnani",
+                     f"{r['filter_tick_ours_vs_dq_compiled_qp_us']:.1f} / {r['dqrobotics_tick_compiled_qp_us']:.1f} us",
+                     f"{r['dq_speedup_compiled_qp']:.2f}x ours", "", ""))
         rows.append(("ours vs DQ Robotics: largest answer difference", f"{r['dq_max_diff']:.1e} rad/s",
                      f"{r['dq_disagree_ticks']:.0f} ticks differ", "", "<= 1e-6" if r["dq_max_diff"] <= 1e-6 else "NOT <= 1e-6"))
     else:
