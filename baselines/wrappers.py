@@ -48,7 +48,6 @@ def feature_size(task: str, observation: str) -> int:
     return FEATURE_SIZE[task] + (NEAR_SIZE[task] if observation == "features_near" else 0)
 
 
-
 def task_features(task: str, obs: np.ndarray, near: bool = False) -> np.ndarray:
     """The raw observation(s) ``obs`` (``(..., n)``) with the task's features appended.
 

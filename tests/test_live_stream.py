@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from clocks import ManualClock
 
 zmq = pytest.importorskip("zmq", reason="pyzmq (the live extra) is not installed")
 
@@ -21,20 +22,6 @@ from hri_gym.humans.skeleton import N_JOINTS  # noqa: E402
 
 LOOPBACK = "tcp://127.0.0.1:*"
 POSE = np.arange(27, dtype=float).reshape(9, 3) / 10
-
-
-class ManualClock:
-    """A subscriber clock that moves only when the test says, so a stall on a loaded machine
-    cannot make a stream stale between a message and the check that it is fresh."""
-
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
-
-    def advance(self, seconds):
-        self.now += seconds
 
 
 def connected(timeout_s=0.3, clock=None):

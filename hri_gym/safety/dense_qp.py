@@ -33,9 +33,12 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["INFEASIBLE", "MAX_ITER", "NOT_CONVEX", "NOT_FINITE", "NUMERICAL", "SOLVED", "solve_dense"]
+__all__ = ["INFEASIBLE", "MAX_ITER", "NAMES", "NOT_CONVEX", "NOT_FINITE", "NUMERICAL", "SOLVED", "solve_dense"]
 
 SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX, NUMERICAL, NOT_FINITE = 0, 1, 2, 3, 4, 5
+#: Each status's name (what ``QPSolution.raw_status`` reports).
+NAMES = {SOLVED: "SOLVED", INFEASIBLE: "INFEASIBLE", MAX_ITER: "MAX_ITER", NOT_CONVEX: "NOT_CONVEX",
+         NUMERICAL: "NUMERICAL", NOT_FINITE: "NOT_FINITE"}
 #: A constraint counts as violated below ``-VIOLATION_TOL (1 + |b|)``; a direction as zero when
 #: its curvature along the constraint is below ``ZERO_CURVATURE`` of the unconstrained one.
 VIOLATION_TOL, ZERO_CURVATURE = 1e-11, 1e-12

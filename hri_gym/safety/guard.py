@@ -284,11 +284,13 @@ class GuardedController(ABC):
         s.nominal = np.asarray(nominal, dtype=float)
         s.v_nominal = None if v_nominal is None else np.asarray(v_nominal, dtype=float)
         bounds = np.empty((4, N_ARM))  # bounds() in the guard's compiled pass where it runs
-        # (The kernel's min/max pass a NaN previous command by, where bounds() keeps it.)
-        if s.q.shape == s.qd_previous.shape == (N_ARM,) and np.isfinite(s.qd_previous).all() and _guard_kernel(
-            s.q, s.qd_previous, _REST, _EMPTY, self._qd_max, self._qdd_step, self._q_min, self._q_max,
+        # (The kernel reads N_ARM values of each and its min/max pass a NaN previous command by,
+        # where bounds() keeps it; a q that is not finite stops it before the range bounds.)
+        shaped = s.q.shape == s.qd_previous.shape == s.nominal.shape == (N_ARM,)
+        if shaped and np.isfinite(s.qd_previous).all() and _guard_kernel(
+            s.q, s.qd_previous, s.nominal, _EMPTY, self._qd_max, self._qdd_step, self._q_min, self._q_max,
             self.range_limit.gain, RANGE_TOLERANCE, bounds,
-        ) != _NOT_FINITE:  # (a q that is not finite stops the kernel before the range bounds)
+        ) != _NOT_FINITE:
             s.physical, s.full = JointBounds(bounds[0], bounds[1]), JointBounds(bounds[2], bounds[3])
         else:
             s.physical, s.full = self.bounds(s.q, s.qd_previous)
@@ -302,7 +304,6 @@ class GuardedController(ABC):
 
 
 _EMPTY = np.zeros(0)
-_REST = np.zeros(N_ARM)  # a nominal that passes the kernel's check, where prepare() has no need of it
 _NOT_FINITE, _OUT_OF_LIMITS, _NOMINAL_NOT_FINITE = 1, 2, 3
 
 

@@ -279,10 +279,9 @@ class _GoldfarbIdnani:
     """The compiled dual active-set solver of :mod:`hri_gym.safety.dense_qp` (exact on small
     dense problems; no state across ticks)."""
 
-    _STATUSES: ClassVar[dict[int, tuple[str, str]]] = {
-        dense_qp.SOLVED: (SOLVED, "SOLVED"), dense_qp.INFEASIBLE: (INFEASIBLE, "INFEASIBLE"),
-        dense_qp.MAX_ITER: (MAX_ITER, "MAX_ITER"), dense_qp.NOT_CONVEX: (FAILED, "NOT_CONVEX"),
-        dense_qp.NUMERICAL: (FAILED, "NUMERICAL"), dense_qp.NOT_FINITE: (FAILED, "NOT_FINITE"),
+    # The solver's own statuses as this module's; every other one is a failure.
+    _STATUSES: ClassVar[dict[int, str]] = {
+        dense_qp.SOLVED: SOLVED, dense_qp.INFEASIBLE: INFEASIBLE, dense_qp.MAX_ITER: MAX_ITER,
     }
 
     def __init__(self, max_iter: int) -> None:
@@ -293,8 +292,7 @@ class _GoldfarbIdnani:
         code, iterations = dense_qp.solve_dense(
             problem.P, problem.c, problem.G, problem.h, problem.lower, problem.upper, self.max_iter, x,
         )
-        status, raw = self._STATUSES[int(code)]
-        return x, status, raw, int(iterations)
+        return x, self._STATUSES.get(int(code), FAILED), dense_qp.NAMES[int(code)], int(iterations)
 
 
 def stop_command(bounds_lower: np.ndarray, bounds_upper: np.ndarray) -> np.ndarray:

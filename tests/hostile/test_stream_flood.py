@@ -11,6 +11,7 @@ import time
 import gymnasium as gym
 import numpy as np
 import pytest
+from clocks import ManualClock
 
 zmq = pytest.importorskip("zmq", reason="pyzmq (the live extra) is not installed")
 
@@ -146,10 +147,10 @@ def _pub_sub(clock=time.monotonic):
 
 
 def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
-    # The subscriber's clock moves only when the test says: however long a loaded machine
-    # takes to drain the queue, the flood stays within timeout_s until the test moves past it.
-    clock = [0.0]
-    pub, sub = _pub_sub(lambda: clock[0])
+    # However long a loaded machine takes to drain the queue, the flood stays within timeout_s
+    # until the test moves past it.
+    clock = ManualClock()
+    pub, sub = _pub_sub(clock)
     try:
         for _ in range(200):  # queued faster than read
             pub._socket.send_multipart([TOPIC_COVERED, b"[]"])
@@ -172,7 +173,7 @@ def test_one_poll_takes_a_bounded_number_of_messages_and_counts_the_flood():
             if sub.n_messages + sub.bad_messages != seen:
                 quiet_since = time.monotonic()
         assert sub.flooding, "stale for timeout_s after the last flooded poll"
-        clock[0] += 0.6  # past timeout_s (0.5 s) after the last flooded poll
+        clock.advance(0.6)  # past timeout_s (0.5 s) after the last flooded poll
         flooded = sub.flooded_polls
         pub.publish_pose(time.time(), PERSON, np.ones(N_JOINTS, bool))
         deadline = time.monotonic() + 5
