@@ -366,7 +366,7 @@ def run_case(
     person = PersonModel(region_ds, config.k_sigma)
     human = ScriptedHuman("approach_stay_leave", seed=0, floor_z=-0.8)
     dq = DQProblemBuilder(filt)
-    solver_ours, solver_dq = QPSolver(config.solver), QPSolver(config.solver)  # the default backend, both sides
+    solver_dq = QPSolver(config.solver)  # the filter's backend, on both sides
     policy_robot = RobotModel.panda()  # the policy's own model: ours must not find q cached
     q = np.array(robot.q_home)
     qd_previous = np.zeros(N_ARM)
@@ -394,13 +394,15 @@ def run_case(
         v_nominal = v if cartesian else None
         _, full = filt.bounds(q, qd_previous)
         for side in ((0, 1) if k % 2 == 0 else (1, 0)):
-            if side == 0:
+            if side == 0:  # the controller's own path: prepare() then decide()
                 t0 = perf()
-                prob_o = filt.build_problem(filt.prepare(q, qd_previous, qd_nominal, v_nominal, obstacle))
+                state = filt.prepare(q, qd_previous, qd_nominal, v_nominal, obstacle)
                 t1 = perf()
-                sol_o = solver_ours.solve(prob_o)
+                qd_o = filt.decide(state)
                 t2 = perf()
                 tb_o, ts_o = t1 - t0, t2 - t1
+                found_o = filt.report.status == "ok"  # solved, or the nominal passed unchanged
+                prob_o = filt.build_problem(state)  # its rows, for the comparison (not timed)
             else:
                 t0 = perf()
                 prob_d, lookup = dq.build_problem(q, qd_nominal, v_nominal, full, person)
@@ -409,15 +411,15 @@ def run_case(
                 t2 = perf()
                 tb_d, ts_d, tl = t1 - t0 - lookup, t2 - t1, lookup
         limited_ticks += dq.limited
-        if sol_o.found != sol_d.found:
+        if found_o != sol_d.found:
             disagree += 1
-        if not (sol_o.found and sol_d.found):
+        if not (found_o and sol_d.found):
             failed += 1
             command = stop_command(full.lower, full.upper)
         else:
-            command = np.minimum(np.maximum(sol_o.x, full.lower), full.upper)
-            max_dqd = max(max_dqd, float(np.abs(sol_o.x - sol_d.x).max()))
-            active = prob_o.active(sol_o.x)[:human_rows]
+            command = np.minimum(np.maximum(qd_o, full.lower), full.upper)
+            max_dqd = max(max_dqd, float(np.abs(qd_o - sol_d.x).max()))
+            active = prob_o.active(qd_o)[:human_rows]
             active_ticks += bool(active.any())
         max_dg = max(max_dg, float(np.abs(prob_o.G - prob_d.G).max()))
         max_dh = max(max_dh, float(np.abs(prob_o.h - prob_d.h).max()))

@@ -127,6 +127,54 @@ def test_compiled_problem_matches_the_constraint_classes_to_the_bit(config: Filt
     assert (cut > 0) == (config.on_infeasible == "stop")  # the cut to the box was exercised
 
 
+@pytest.mark.parametrize("config", [
+    FilterConfig(solver="goldfarb_idnani"),
+    FilterConfig(entities=("ee", "joint6", "joint5"), on_infeasible="stop", solver="daqp"),
+    FilterConfig(entities=("ee", "joint6"), jacobians=1, on_infeasible="stop", solver="goldfarb_idnani"),
+    FilterConfig(d_safe={"arms": 0.0, "torso": 0.5, "head": 0.6}, objective="thesis"),
+])
+def test_rows_assembled_with_the_query_match_the_problem_to_the_bit(config: FilterConfig) -> None:
+    """The tick's rows assembled with the person's query (TickRows, what decide() uses)
+    against the guard's query and build_problem (what it uses otherwise): the same critical
+    places, margins, rows, nominal check and command, to the bit."""
+    robot = RobotModel.panda()
+    filt = VFIController(robot, config)
+    rng = np.random.default_rng(8)
+    statuses = set()
+    for _ in range(150):
+        poses = 0.3 * rng.normal(size=(3, 9, 3)) + np.array([0.6, 0.0, 0.4])
+        obstacle = SkeletonObstacle(
+            poses, d_safe_region=(0.4, 0.5, 0.6), d_safe_joint=np.abs(0.05 * rng.normal(size=(3, 9))),
+        )
+        q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
+        v = rng.normal(size=3) if rng.random() < 0.5 else None
+        args = (q, rng.normal(0.0, 0.5, 7), rng.normal(size=7), v, obstacle)
+        commands, reports = [], []
+        for assembled in (True, False):
+            filt.reset()  # fresh solvers and report
+            state = filt.prepare(*args)
+            assert filt._tick_rows is not None and filt._tick_rows.ready
+            if assembled:
+                ref = obstacle.query(state.positions)
+                for name in ("distance", "d_safe", "margin", "closest", "direction", "velocity", "case", "pose",
+                             "missing"):
+                    np.testing.assert_array_equal(getattr(state.critical, name), getattr(ref, name), err_msg=name)
+                margin = np.where(filt.active, ref.margin.min(axis=0), np.nan)
+                np.testing.assert_array_equal(filt.report.margin, margin)
+            else:
+                filt._tick_rows.ready = False  # decide() builds the problem instead
+            commands.append(filt.decide(state).copy())
+            report = filt.report.summary()
+            report.pop("solve_time")  # the wall time
+            report["margin"] = list(report["margin"].values())
+            reports.append(report)
+        np.testing.assert_array_equal(commands[0], commands[1])
+        np.testing.assert_array_equal(reports[0].pop("margin"), reports[1].pop("margin"))  # NaN for an off region
+        assert reports[0] == reports[1]
+        statuses.add(reports[0]["status"])
+    assert statuses >= {"ok", "stopped" if config.on_infeasible == "stop" else "relaxed"}
+
+
 def test_violation_matches_reference() -> None:
     rng = np.random.default_rng(8)
     for k in range(500):

@@ -6,7 +6,44 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from hri_gym.geometry.primitives import _SLOT_A, _SLOT_B, _SLOT_C, _SLOT_USED
+from hri_gym.geometry.primitives import _SLOT_A, _SLOT_B, _SLOT_C, _SLOT_USED, _TORSO_REGION
+
+#: The last axis of :func:`critical_into`'s outputs: floats margin, distance, d_safe, t,
+#: closest (3), direction (3), triangle weights (3); ints case, pose, slot, triangle.
+FLOAT_FIELDS, INT_FIELDS = 13, 4
+
+
+@numba.njit(cache=True, nogil=True)
+def critical_into(  # pragma: no cover - compiled; its results are tested through the class
+    p, a, u, inv_uu, zero_len, ds_a, ds_slope, slot_pose, tri_p0, tri_n, tri_m1, tri_m2, tri_ds, tri_pose,
+    floats, ints,
+):
+    """:func:`_critical_kernel` for robot points ``p`` ``(E, 3)`` against an obstacle's
+    ``kernel_arrays``, into ``floats`` ``(E, 3, FLOAT_FIELDS)`` and ``ints`` ``(E, 3, INT_FIELDS)``."""
+    _critical_kernel(
+        p, a, u, inv_uu, zero_len, ds_a, ds_slope, slot_pose, tri_p0, tri_n, tri_m1, tri_m2, tri_ds, tri_pose,
+        _TORSO_REGION, floats[..., 0], floats[..., 1], floats[..., 2], floats[..., 4:7], floats[..., 7:10],
+        ints[..., 0], ints[..., 1], ints[..., 2], floats[..., 3], ints[..., 3], floats[..., 10:13],
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def region_margin(margin, active, out):  # pragma: no cover - compiled; held to numpy by the tests
+    """``out[r]``: the smallest ``margin[e, r]`` over the robot points (NaN if one is NaN,
+    as ``min`` is) for an ``active`` region, NaN for the others:
+    ``np.where(active, margin.min(axis=0), np.nan)``."""
+    for r in range(out.shape[0]):
+        if not active[r]:
+            out[r] = np.nan
+            continue
+        best = np.inf
+        for e in range(margin.shape[0]):
+            m = margin[e, r]
+            if np.isnan(m):
+                best = np.nan
+                break
+            best = min(best, m)
+        out[r] = best
 
 
 @numba.njit(cache=True, nogil=True)

@@ -10,10 +10,12 @@ import numpy as np
 import numpy.typing as npt
 
 from hri_gym.geometry.kernels import (
-    _critical_kernel,
+    FLOAT_FIELDS,
+    INT_FIELDS,
     _pose_distance_kernel,
     _slots_kernel,
     _triangle_kernel,
+    critical_into,
 )
 from hri_gym.geometry.primitives import (
     _SLOT_A,
@@ -74,6 +76,15 @@ class CriticalPoints:
     case: np.ndarray
     pose: np.ndarray
     missing: np.ndarray
+
+
+def critical_points(floats: np.ndarray, ints: np.ndarray, velocity: np.ndarray, missing: np.ndarray) -> CriticalPoints:
+    """:class:`CriticalPoints` as views of :func:`~hri_gym.geometry.kernels.critical_into`'s
+    outputs ``floats`` ``(E, 3, FLOAT_FIELDS)`` and ``ints`` ``(E, 3, INT_FIELDS)``."""
+    return CriticalPoints(
+        distance=floats[..., 1], d_safe=floats[..., 2], margin=floats[..., 0], closest=floats[..., 4:7],
+        direction=floats[..., 7:10], velocity=velocity, case=ints[..., 0], pose=ints[..., 1], missing=missing,
+    )
 
 
 class SkeletonObstacle:
@@ -146,6 +157,17 @@ class SkeletonObstacle:
             self._v_a = np.moveaxis(vel[:, _SLOT_A], 1, 0).reshape(n_r, n * width, 3)
             self._v_b = np.moveaxis(vel[:, _SLOT_B], 1, 0).reshape(n_r, n * width, 3)
         self._prepare_triangle(clean, ok, region_ds[_TORSO_REGION], joint_ds, velocities)
+        #: The pose-only arrays :func:`~hri_gym.geometry.kernels.critical_into` reads after the
+        #: robot points (one tuple: compiled callers take them as they are).
+        self.kernel_arrays = (
+            self._a, self._u, self._inv_uu, self._zero_len, self._ds_a, self._ds_slope, self._pose,
+            self._tri_p0, self._tri_n, self._tri_m1, self._tri_m2, self._tri_ds, self._tri_pose,
+        )
+
+    @property
+    def has_velocities(self) -> bool:
+        """The obstacle was given velocities (its closest places have one)."""
+        return self._v_a is not None
 
     def _prepare_triangle(
         self, pos: np.ndarray, ok: np.ndarray, base_ds: float, joint_ds: np.ndarray, velocities: npt.ArrayLike | None
@@ -201,24 +223,13 @@ class SkeletonObstacle:
         p = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
         n_e, n_r = p.shape[0], len(REGIONS)
         # Two allocations, viewed as the kernel's outputs (fewer small arrays per tick).
-        floats = np.empty((n_e, n_r, 13))
-        margin, d, ds, t = floats[..., 0], floats[..., 1], floats[..., 2], floats[..., 3]
-        closest, direction, w = floats[..., 4:7], floats[..., 7:10], floats[..., 10:13]
-        ints = np.empty((n_e, n_r, 4), dtype=np.int64)
-        case, pose, slot, tri = ints[..., 0], ints[..., 1], ints[..., 2], ints[..., 3]
-        _critical_kernel(
-            p, self._a, self._u, self._inv_uu, self._zero_len, self._ds_a, self._ds_slope, self._pose,
-            self._tri_p0, self._tri_n, self._tri_m1, self._tri_m2, self._tri_ds, self._tri_pose,
-            _TORSO_REGION, margin, d, ds, closest, direction, case, pose, slot, t, tri, w,
-        )
+        floats, ints = np.empty((n_e, n_r, FLOAT_FIELDS)), np.empty((n_e, n_r, INT_FIELDS), dtype=np.int64)
+        critical_into(p, *self.kernel_arrays, floats, ints)
         if self._v_a is None or self._v_b is None:
             velocity = _zero_velocity(n_e, n_r)
         else:
-            velocity = self._closest_velocity(slot, t, tri, w)
-        return CriticalPoints(
-            distance=d, d_safe=ds, margin=margin, closest=closest, direction=direction,
-            velocity=velocity, case=case, pose=pose, missing=self.missing,
-        )
+            velocity = self._closest_velocity(ints[..., 2], floats[..., 3], ints[..., 3], floats[..., 10:13])
+        return critical_points(floats, ints, velocity, self.missing)
 
     def _closest_velocity(self, slot: np.ndarray, t: np.ndarray, tri: np.ndarray, w: np.ndarray) -> np.ndarray:
         assert self._v_a is not None and self._v_b is not None

@@ -309,6 +309,20 @@ class RobotModel:
             self.forward(q)
         return pin.getFrameJacobian(self.pin_model, self.pin_data, fid, self._lwa)[:3]
 
+    def frames_into(
+        self, q: npt.ArrayLike, names: tuple[str, ...], positions: np.ndarray, jacobians: np.ndarray,
+    ) -> None:
+        """:meth:`forward` at ``q``, then each named frame's :meth:`frame_position` into
+        ``positions[i]`` ``(E, 3)`` (m) and :meth:`frame_jacobian` into ``jacobians[i]``
+        ``(E, 3, 7)`` (m/rad): the same numbers, without a new array per frame (a safety
+        controller reads them every control tick)."""
+        self.forward(q)
+        model, data, lwa = self.pin_model, self.pin_data, self._lwa
+        for i, name in enumerate(names):
+            fid = self._frame_id(name)
+            positions[i] = self._placements[name].translation
+            jacobians[i] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
+
     def ee_position(self, q: npt.ArrayLike | None = None) -> np.ndarray:
         """World position of the TCP (``ee_site``) in m, shape (3,)."""
         return self.frame_position("ee", q)

@@ -21,12 +21,17 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
+from hri_gym.geometry import CriticalPoints, SkeletonObstacle
+from hri_gym.geometry.kernels import FLOAT_FIELDS, INT_FIELDS, critical_into, region_margin
+from hri_gym.geometry.obstacle import critical_points
+from hri_gym.humans.skeleton import REGIONS
 from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, human_rows_kernel
+from hri_gym.safety.qp import _n_active, _violation
 
 if TYPE_CHECKING:
     from hri_gym.safety.guard import TickState
 
-__all__ = ["default_rows"]
+__all__ = ["TickRows", "default_rows"]
 
 #: How far above what the box reaches a cut row's ``h`` is set (in the row's own units): the
 #: best vertex of the box then holds the row despite the rounding of the product.
@@ -96,3 +101,82 @@ def _finish_pass(product, jac, lower, upper, cap, g, h):  # pragma: no cover - c
             reach += min(g[i, j] * lower[j], g[i, j] * upper[j])
         if h[i] < reach:
             h[i] = reach + CAP_MARGIN
+
+
+class TickRows:
+    """:func:`default_rows` assembled with the person's query: one compiled pass from the
+    robot points to the rows' gradients (query, report margin, rows), numpy's product, one
+    compiled pass to ``G``, ``h`` and the nominal's violation. The same numbers as
+    :meth:`~hri_gym.safety.guard.GuardedController._query` then :func:`default_rows`, to the
+    bit (``tests/test_safety_kernels.py``), for an obstacle without velocities.
+
+    The query's outputs live in buffers of this object: the :class:`CriticalPoints` it returns
+    is refreshed at every tick, as the guard's state is.
+    """
+
+    def __init__(self, human: HumanDistanceConstraint, floor: FloorConstraint, n_entities: int) -> None:
+        self.human, self.floor = human, floor
+        self.n_entities = n_entities
+        self.k = human.n_rows(n_entities)
+        self._floats = np.empty((n_entities, len(REGIONS), FLOAT_FIELDS))
+        self._ints = np.empty((n_entities, len(REGIONS), INT_FIELDS), dtype=np.int64)
+        self._zero = np.zeros((n_entities, len(REGIONS), 3))  # the closest places' velocity
+        self._zero.setflags(write=False)
+        self._critical: CriticalPoints | None = None
+        self._missing: np.ndarray | None = None
+        self.ready = False  # rows assembled for the guard's current state, not yet used
+
+    def locate(self, obstacle: SkeletonObstacle, positions: np.ndarray, active: np.ndarray, margin: np.ndarray) -> CriticalPoints:
+        """The query at ``positions`` ``(E, 3)`` (``margin`` ``(3,)``: the report's, per region
+        over ``active`` ones) and the rows' first pass."""
+        human, floor, k = self.human, self.floor, self.k
+        m = k + self.n_entities
+        self.grad, self.h, self.scale = np.empty((k, 3)), np.empty(m), np.empty(m)
+        self.region, self.pose = np.empty(k, dtype=np.int64), np.empty(m, dtype=np.int64)
+        _located_rows(
+            positions, *obstacle.kernel_arrays, self._floats, self._ints, self._zero, active, margin,
+            human.active_regions, human.eta_d, human.one_jacobian, human.MIN_SCALE_DISTANCE, floor.height,
+            floor.eta, self.grad, self.h, self.scale, self.region, self.pose,
+        )
+        if self._critical is None or self._missing is not obstacle.missing:
+            self._critical = critical_points(self._floats, self._ints, self._zero, obstacle.missing)
+            self._missing = obstacle.missing
+        self.ready = True
+        return self._critical
+
+    def finish(
+        self, jac: np.ndarray, lower: np.ndarray, upper: np.ndarray, cap: bool, nominal: np.ndarray,
+    ) -> tuple[float, int]:
+        """``G`` (into :attr:`g`) and the final ``h`` for entity Jacobians ``jac`` ``(E, 3, 7)``
+        and the joint box; the nominal's largest violation (as :meth:`FilterProblem.violation`)
+        and its rows at their bound (as :meth:`FilterProblem.n_active`)."""
+        n_e, k = self.n_entities, self.k
+        product = np.matmul(self.grad.reshape(n_e, k // n_e, 3), jac).reshape(k, jac.shape[-1])
+        self.g = np.empty((k + n_e, jac.shape[-1]))
+        violation, active = _finished_rows(product, jac, lower, upper, cap, self.g, self.h, nominal)
+        return float(violation), int(active)
+
+
+@numba.njit(cache=True, nogil=True)
+def _located_rows(  # pragma: no cover - compiled; held to the guard's query and default_rows
+    points, a, u, inv_uu, zero_len, ds_a, ds_slope, slot_pose, tri_p0, tri_n, tri_m1, tri_m2, tri_ds, tri_pose,
+    floats, ints, zero, region_active, margin_out, active, eta, one_jacobian, min_scale, floor_height,
+    floor_eta, grad, h, scale, region, pose,
+):
+    """``critical_into``, ``region_margin`` and ``_rows_pass`` (no person velocity) in one call."""
+    critical_into(
+        points, a, u, inv_uu, zero_len, ds_a, ds_slope, slot_pose, tri_p0, tri_n, tri_m1, tri_m2, tri_ds,
+        tri_pose, floats, ints,
+    )
+    region_margin(floats[..., 0], region_active, margin_out)
+    _rows_pass(
+        floats[..., 1], floats[..., 2], floats[..., 0], floats[..., 7:10], ints[..., 0], zero, ints[..., 1],
+        active, eta, one_jacobian, False, min_scale, points, floor_height, floor_eta, grad, h, scale, region, pose,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _finished_rows(product, jac, lower, upper, cap, g, h, nominal):  # pragma: no cover - compiled
+    """``_finish_pass``, then ``_violation`` and ``_n_active`` (tolerance 1e-6) of ``nominal``."""
+    _finish_pass(product, jac, lower, upper, cap, g, h)
+    return _violation(g, h, lower, upper, nominal), _n_active(g, h, nominal, 1e-6)

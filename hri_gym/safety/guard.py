@@ -26,6 +26,7 @@ import numpy as np
 
 from hri_gym.constants import N_ARM
 from hri_gym.geometry import CriticalPoints, SkeletonObstacle
+from hri_gym.geometry.kernels import region_margin
 from hri_gym.humans.skeleton import REGIONS
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import (
@@ -266,12 +267,16 @@ class GuardedController(ABC):
         """The entities' kinematics at ``state.q`` and the person's closest places to them."""
         s = self.state
         s.obstacle = obstacle
-        self.robot.forward(s.q)
-        for i, name in enumerate(self.entities):
-            s.positions[i] = self.robot.frame_position(name)
-            s.entity_jacobians[i] = self.robot.frame_jacobian(name)
-        s.critical = obstacle.query(s.positions)
-        self.report.margin[:] = np.where(self.active, s.critical.margin.min(axis=0), np.nan)
+        self.robot.frames_into(s.q, self.entities, s.positions, s.entity_jacobians)
+        s.critical = self._query(obstacle)
+
+    def _query(self, obstacle: SkeletonObstacle) -> CriticalPoints:
+        """The person's closest places to the entities at ``state.positions``, and the
+        report's margin per region (a subclass may assemble its rows in the same pass)."""
+        critical = obstacle.query(self.state.positions)
+        # np.where(self.active, critical.margin.min(axis=0), np.nan) in one compiled pass.
+        region_margin(critical.margin, self.active, self.report.margin)
+        return critical
 
     def prepare(
         self, q: np.ndarray, qd_previous: np.ndarray, nominal: np.ndarray,
@@ -339,4 +344,5 @@ def _guard_kernel(  # pragma: no cover - compiled; held to bounds() and _check()
 def _previous(tick: ControlTick) -> np.ndarray:
     """The previous command, or rest when it is not finite (the bounds stay usable)."""
     prev = np.asarray(tick.qd_previous, dtype=float)
-    return prev if prev.shape == (N_ARM,) and np.isfinite(prev).all() else np.zeros(N_ARM)
+    # all(map(math.isfinite, ...)) is about 3x faster than np.isfinite(...).all() on (7,).
+    return prev if prev.shape == (N_ARM,) and all(map(math.isfinite, prev.tolist())) else np.zeros(N_ARM)

@@ -10,6 +10,7 @@ no library call, and compiled code can call it). All report the same way:
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -163,7 +164,7 @@ class _Piqp:
         self._solver = None
         self._shape: tuple[int, int] | None = None
 
-    def _setup(self, problem: FilterProblem) -> None:
+    def _setup(self, p: np.ndarray, c: np.ndarray, g: np.ndarray, h: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
         import piqp
 
         solver = piqp.DenseSolver()
@@ -172,25 +173,21 @@ class _Piqp:
         solver.settings.eps_rel = 1e-9
         solver.settings.preconditioner_reuse_on_update = True
         solver.settings.verbose = False
-        solver.setup(
-            problem.P, problem.c, None, None, np.asfortranarray(problem.G),
-            np.full(problem.h.shape, -np.inf), problem.h, problem.lower, problem.upper,
-        )
+        solver.setup(p, c, None, None, np.asfortranarray(g), np.full(h.shape, -np.inf), h, lower, upper)
         self._solver = solver
-        self._shape = problem.G.shape
+        self._shape = g.shape
         self._statuses = {
             piqp.PIQP_SOLVED: SOLVED, piqp.PIQP_PRIMAL_INFEASIBLE: INFEASIBLE,
             piqp.PIQP_DUAL_INFEASIBLE: INFEASIBLE, piqp.PIQP_MAX_ITER_REACHED: MAX_ITER,
         }
 
-    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
-        if self._solver is None or self._shape != problem.G.shape:
-            self._setup(problem)
+    def solve(
+        self, p: np.ndarray, c: np.ndarray, g: np.ndarray, h: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+    ) -> tuple[np.ndarray, str, str, int]:
+        if self._solver is None or self._shape != g.shape:
+            self._setup(p, c, g, h, lower, upper)
         else:
-            self._solver.update(
-                P=problem.P, c=problem.c, G=np.asfortranarray(problem.G),
-                h_u=problem.h, x_l=problem.lower, x_u=problem.upper,
-            )
+            self._solver.update(P=p, c=c, G=np.asfortranarray(g), h_u=h, x_l=lower, x_u=upper)
         assert self._solver is not None
         status = self._solver.solve()
         result = self._solver.result
@@ -213,13 +210,14 @@ class _Daqp:
         self.max_iter = max_iter
         self._daqp = daqp
 
-    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
-        n, m = problem.c.shape[0], problem.h.shape[0]
-        upper = np.concatenate((problem.upper, problem.h))
-        lower = np.concatenate((problem.lower, np.full(m, -1e30)))
+    def solve(
+        self, p: np.ndarray, c: np.ndarray, g: np.ndarray, h: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+    ) -> tuple[np.ndarray, str, str, int]:
+        n, m = c.shape[0], h.shape[0]
         x, _, flag, info = self._daqp.solve(
-            np.ascontiguousarray(problem.P), problem.c, np.ascontiguousarray(problem.G), upper,
-            lower, np.zeros(n + m, dtype=np.int32), iter_limit=self.max_iter,  # a fresh sense: daqp may mark it
+            np.ascontiguousarray(p), c, np.ascontiguousarray(g), np.concatenate((upper, h)),
+            np.concatenate((lower, np.full(m, -1e30))), np.zeros(n + m, dtype=np.int32),
+            iter_limit=self.max_iter,  # a fresh sense: daqp may mark it
         )
         return (
             np.asarray(x, dtype=float), self._FLAGS.get(flag, FAILED), self._NAMES.get(flag, f"FLAG_{flag}"),
@@ -254,13 +252,20 @@ class QPSolver:
         )
 
     def solve(self, problem: FilterProblem) -> QPSolution:
+        return self.solve_arrays(problem.P, problem.c, problem.G, problem.h, problem.lower, problem.upper)
+
+    def solve_arrays(
+        self, p: np.ndarray, c: np.ndarray, g: np.ndarray, h: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+    ) -> QPSolution:
+        """:meth:`solve` on the problem's arrays (as :class:`FilterProblem` names and shapes
+        them, unchecked: a control tick that built them skips the problem object)."""
         start = time.perf_counter()
-        x, status, raw, iterations = self._impl.solve(problem)
+        x, status, raw, iterations = self._impl.solve(p, c, g, h, lower, upper)
         elapsed = time.perf_counter() - start
-        if status == SOLVED and np.isfinite(x).all():
-            violation = problem.violation(x)
-        else:
-            violation = float("inf")
+        # The compiled pass is NaN for a point that is not finite (and inf for an infinite one).
+        violation = float(_violation(g, h, lower, upper, x)) if status == SOLVED else math.inf
+        if math.isnan(violation):
+            violation = math.inf
         found = violation <= self.tolerance
         if status == SOLVED and not found:
             status = FAILED
@@ -287,11 +292,11 @@ class _GoldfarbIdnani:
     def __init__(self, max_iter: int) -> None:
         self.max_iter = max_iter
 
-    def solve(self, problem: FilterProblem) -> tuple[np.ndarray, str, str, int]:
-        x = np.empty(problem.c.shape[0])
-        code, iterations = dense_qp.solve_dense(
-            problem.P, problem.c, problem.G, problem.h, problem.lower, problem.upper, self.max_iter, x,
-        )
+    def solve(
+        self, p: np.ndarray, c: np.ndarray, g: np.ndarray, h: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+    ) -> tuple[np.ndarray, str, str, int]:
+        x = np.empty(c.shape[0])
+        code, iterations = dense_qp.solve_dense(p, c, g, h, lower, upper, self.max_iter, x)
         return x, self._STATUSES.get(int(code), FAILED), dense_qp.NAMES[int(code)], int(iterations)
 
 

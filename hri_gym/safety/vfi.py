@@ -3,21 +3,22 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from hri_gym.constants import DEFAULT_D_SAFE
+from hri_gym.geometry import CriticalPoints, SkeletonObstacle
 from hri_gym.humans.prediction import Predictor
 from hri_gym.humans.skeleton import REGIONS
 from hri_gym.robot.model import RobotModel
-from hri_gym.safety.assembly import CAP_MARGIN, default_rows
+from hri_gym.safety.assembly import CAP_MARGIN, TickRows, default_rows
 from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, Rows
 from hri_gym.safety.guard import GuardedController, TickState
 from hri_gym.safety.person import PersonTracker
-from hri_gym.safety.qp import BACKENDS, FilterProblem, QPSolution, QPSolver
+from hri_gym.safety.qp import BACKENDS, FilterProblem, QPSolution, QPSolver, _n_active
 from hri_gym.safety.reasons import QP_INFEASIBLE, SOLVER_FAILED, SOLVER_TIMEOUT
 from hri_gym.safety.relax import SLACK_TOLERANCE, Relaxation, RelaxedSolution
 from hri_gym.validation import check_d_safe, check_entities
@@ -143,10 +144,14 @@ class VFIController(GuardedController):
             eta_d=cfg.eta_d, regions=region_ds > 0, one_jacobian=cfg.jacobians == 1,
             use_zeta=cfg.use_zeta,
         )
-        self.constraints: list[HumanDistanceConstraint | FloorConstraint] = [
-            self.human_constraint, FloorConstraint(cfg.floor_height, cfg.floor_gain),
-        ]
+        floor = FloorConstraint(cfg.floor_height, cfg.floor_gain)
+        self.constraints: list[HumanDistanceConstraint | FloorConstraint] = [self.human_constraint, floor]
         self._eye = np.eye(robot.limits.qd_max.shape[0])
+        self._damping_eye = cfg.damping * self._eye  # lambda I of the objective
+        # The rows assembled with the query each tick (the person's rows without velocities).
+        self._tick_rows = (
+            None if cfg.use_zeta else TickRows(self.human_constraint, floor, len(cfg.entities))
+        )
         super().__init__(robot, dict(cfg.d_safe), cfg.entities, dt, person, cfg.joint_range_gain)
 
     def reset(self) -> None:
@@ -158,6 +163,21 @@ class VFIController(GuardedController):
         self.relaxation = Relaxation(self.config.solver)
 
     # -- the problem ------------------------------------------------------------------------
+
+    def _query(self, obstacle: SkeletonObstacle) -> CriticalPoints:
+        rows = self._tick_rows
+        if rows is None or obstacle.has_velocities or not self._default_problem(rows):
+            return super()._query(obstacle)
+        return rows.locate(obstacle, self.state.positions, self.active, self.report.margin)
+
+    def _default_problem(self, rows: TickRows) -> bool:
+        """The tick's problem is the default constraints' as :meth:`build_problem` makes it
+        (no other constraint list, no replaced ``build_problem``): the rows can be assembled
+        with the query."""
+        return (
+            self.constraints == [rows.human, rows.floor] and "build_problem" not in self.__dict__
+            and type(self).build_problem is VFIController.build_problem
+        )
 
     def build_problem(self, state: TickState) -> FilterProblem:
         """The QP of one tick (thesis eq. 5.13) for a state that passed the guard: the rows of
@@ -187,38 +207,76 @@ class VFIController(GuardedController):
         """``P`` and ``c`` of eq. 5.13: closest to the nominal in the metric ``J_t^T J_t +
         lambda I`` (the identity in joint mode), or the thesis's Cartesian objective."""
         j_t = state.entity_jacobians[0] if state.entities[0] == "ee" else self.robot.frame_jacobian("ee")
-        lam = self.config.damping
         if self.config.objective == "thesis" and state.v_nominal is not None:
-            w = j_t.T @ j_t + lam * self._eye
+            w = j_t.T @ j_t + self._damping_eye
             c = -2.0 * (j_t.T @ state.v_nominal)
         else:
-            w = (j_t.T @ j_t + lam * self._eye) if state.v_nominal is not None else self._eye
+            w = (j_t.T @ j_t + self._damping_eye) if state.v_nominal is not None else self._eye
             c = -2.0 * (w @ state.nominal)
         return 2.0 * w, c
 
     # -- the tick ---------------------------------------------------------------------------
 
     def decide(self, state: TickState) -> np.ndarray:
-        problem = self.build_problem(state)
-        report = self.report
-        report.n_rows = problem.G.shape[0]
-        nominal = state.nominal
-        if (self.config.objective == "nominal" or state.v_nominal is None) and problem.violation(nominal) <= 1e-12:
-            # A safe nominal is the optimum itself: pass it unchanged (an interior-point solve
-            # would return it only to about the square root of its tolerance on a row that
-            # holds with equality, e.g. moving along a zone's boundary).
-            report.active_rows = problem.n_active(nominal)
+        """Solve the tick's QP (the rows :meth:`_query` assembled for ``state``, or
+        :meth:`build_problem`'s), relax or stop."""
+        rows = self._tick_rows
+        if rows is None or not rows.ready:
+            return self._decide_problem(self.build_problem(state), state)
+        rows.ready = False
+        full, nominal = state.full, state.nominal
+        cap = self.config.on_infeasible == "stop"
+        violation, active = rows.finish(state.entity_jacobians, full.lower, full.upper, cap, nominal)
+        self.report.n_rows = rows.h.shape[0]
+        if self._nominal_passes(state, violation, active):
             return nominal
-        solution = self.solver.solve(problem)
+        p, c = self._objective(state)
+        solution = self.solver.solve_arrays(p, c, rows.g, rows.h, full.lower, full.upper)
+        return self._solved(solution, rows.g, rows.h, lambda: self._rows_problem(rows, p, c, state), state)
+
+    def _decide_problem(self, problem: FilterProblem, state: TickState) -> np.ndarray:
+        """:meth:`decide` on a built problem."""
+        self.report.n_rows = problem.G.shape[0]
+        nominal = state.nominal
+        if self._nominal_passes(state, problem.violation(nominal), problem.n_active(nominal)):
+            return nominal
+        return self._solved(self.solver.solve(problem), problem.G, problem.h, lambda: problem, state)
+
+    def _nominal_passes(self, state: TickState, violation: float, active: int) -> bool:
+        """A safe nominal is the optimum itself: pass it unchanged (an interior-point solve
+        would return it only to about the square root of its tolerance on a row that holds
+        with equality, e.g. moving along a zone's boundary). ``violation`` and ``active``: the
+        nominal's in the problem."""
+        if (self.config.objective == "nominal" or state.v_nominal is None) and violation <= 1e-12:
+            self.report.active_rows = active
+            return True
+        return False
+
+    def _solved(
+        self, solution: QPSolution, g: np.ndarray, h: np.ndarray, problem: Callable[[], FilterProblem],
+        state: TickState,
+    ) -> np.ndarray:
+        """The hard solve's command, or the relaxed problem's (``problem`` builds the tick's
+        :class:`FilterProblem`, rows ``g``, ``h``, when it is needed)."""
+        report = self.report
         report.solve_time = solution.solve_time
         report.solver_status = solution.raw_status
         timeout = self.config.solve_timeout
         if timeout is not None and solution.solve_time > timeout:
             return self.stop(state.full, f"{SOLVER_TIMEOUT}: {solution.solve_time * 1e3:.2f} ms")
         if solution.found:
-            report.active_rows = problem.n_active(solution.x)
+            report.active_rows = int(_n_active(g, h, solution.x, 1e-6))
             return solution.x
-        return self._infeasible(problem, state, solution)
+        return self._infeasible(problem(), state, solution)
+
+    def _rows_problem(self, rows: TickRows, p: np.ndarray, c: np.ndarray, state: TickState) -> FilterProblem:
+        """The tick's :class:`FilterProblem` from the rows :meth:`_query` assembled."""
+        full, entities = state.full, state.entities
+        return FilterProblem(
+            P=p, c=c, G=rows.g, h=rows.h, lower=full.lower, upper=full.upper,
+            row_names=rows.human.row_names(entities, rows.region) + rows.floor.names(entities),
+            row_scale=rows.scale, row_pose=rows.pose,
+        )
 
     def _infeasible(self, problem: FilterProblem, state: TickState, hard: QPSolution) -> np.ndarray:
         """The hard solve failed: find out whether the problem has a solution at all (the
