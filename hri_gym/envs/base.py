@@ -353,19 +353,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             qd_nom = motion
             v_nom = None
         if self.tick_controller is not None:
-            tick = self._tick
-            tick.time = t
-            tick.q = self._q_arm  # live views of the state, as d.qpos[:7] is
-            tick.qd = self._qd_arm
-            tick.qd_nominal = qd_nom
-            tick.v_nominal = v_nom
-            tick.qd_previous = self._qd_cmd
-            qd_nom = np.asarray(self.tick_controller(tick), dtype=float)
-            if qd_nom.shape != (N_ARM,) or not np.isfinite(qd_nom).all():
-                raise ValueError(
-                    f"the tick controller returned {qd_nom!r}; it must return 7 finite joint "
-                    "velocities (rad/s)"
-                )
+            qd_nom = self._controlled(t, qd_nom, v_nom)
         # The robot's own interface: velocity and acceleration limits on the command, written
         # to the actuators (kernels.limit_command_reference is the plain version).
         qd_cmd = np.empty(N_ARM)
@@ -378,6 +366,24 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             human = self._human_geoms[geoms]
             return bool(((robot[:, 0] & human[:, 1]) | (robot[:, 1] & human[:, 0])).any())
         return False
+
+    def _controlled(self, t: float, qd_nom: np.ndarray, v_nom: np.ndarray | None) -> np.ndarray:
+        """The tick controller's command for this tick (rad/s, ``(7,)``), checked."""
+        assert self.tick_controller is not None
+        tick = self._tick
+        tick.time = t
+        tick.q = self._q_arm  # live views of the state, as d.qpos[:7] is
+        tick.qd = self._qd_arm
+        tick.qd_nominal = qd_nom
+        tick.v_nominal = v_nom
+        tick.qd_previous = self._qd_cmd
+        qd = np.asarray(self.tick_controller(tick), dtype=float)
+        # all(map(math.isfinite, ...)) is about 3x faster than np.isfinite(...).all() on (7,).
+        if qd.shape != (N_ARM,) or not all(map(math.isfinite, qd.tolist())):
+            raise ValueError(
+                f"the tick controller returned {qd!r}; it must return 7 finite joint velocities (rad/s)"
+            )
+        return qd
 
     def _run_ticks(self, motion: np.ndarray, n: int) -> tuple[int, int]:
         """Up to ``n`` ticks of :meth:`_control_tick` (no tick controller) in one compiled call

@@ -88,7 +88,7 @@ class FilterConfig:
     max_rejected_frames: int = 3
     solve_timeout: float | None = None
     on_infeasible: str = "relax"
-    solver: str = "piqp"
+    solver: str = "goldfarb_idnani"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "d_safe", check_d_safe(self.d_safe, self.d_safe))
