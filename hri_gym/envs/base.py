@@ -133,6 +133,7 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._index_model()
 
         self.tick_controller: TickController | None = None
+        self.compiled_tick: Any = None
         self._tick = ControlTick(self.control_dt)
         self._renderer: mujoco.Renderer | None = None
         self._set_spaces()
@@ -307,10 +308,11 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision = False
         contacts: list[tuple[str, str, float]] = []
-        fused = self.fused_ticks and self._fused_args is not None and self.tick_controller is None
+        compiled = self.compiled_tick if self.tick_controller is not None else None
+        fused = self.fused_ticks and self._fused_args is not None and (self.tick_controller is None or compiled)
         if fused and self.action_mode == "ee_velocity" and not self.attitude_goal_per_step:
             fused = False
-        done = 0
+        done, prepared = 0, False
         while done < self.n_substeps:
             if fused:
                 ticks, why = self._run_ticks(motion, self.n_substeps - done)
@@ -321,8 +323,12 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
                     continue
                 if done == self.n_substeps:
                     break
-                if self._prepare_fused_tick(self.data.time):
-                    continue  # the person's new frame is set up: the kernel runs the tick
+                # The person's new frame set up, the kernel runs the tick; where it returns
+                # again at once (a compiled controller that cannot decide), the plain tick.
+                if (ticks or not prepared) and self._prepare_fused_tick(self.data.time):
+                    prepared = True
+                    continue
+            prepared = False
             # The plain tick: with a tick controller (it is Python), where the fused one is
             # off, or where the person's frames do not follow the clock.
             if self._control_tick(motion):
@@ -397,12 +403,19 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         goal = self._attitude_goal() if cartesian else self._ee_rot0
         # A held last frame blends at weight 0 whatever the clock says (key rate 0: frame 0).
         key_frame, key_rate = (0, 0.0) if self._body_held else (self._body_frame, self.human.rate_hz)
-        ticks, why = kernels.run_ticks(  # type: ignore[call-arg]  # numba dispatcher
-            n, *mj, key_frame, key_rate, self._human_frame_index, self.human.rate_hz,
+        if self.tick_controller is not None:
+            # The controller's state may hold the last command: the kernel writes a new one.
+            self._qd_cmd = self._qd_cmd.copy()
+        args = (
+            *mj, key_frame, key_rate, self._human_frame_index, self.human.rate_hz,
             *b.keyframe_arrays, *body, cartesian, motion, self._ee_site, self._ee_xmat, goal,
             self.orientation_gain, *scratch, self._qd_nominal, self._qd_cmd, self._qd_max, self._dqd_max,
             self._ctrl_view, self._robot_geoms, self._human_geoms,
         )
+        if self.tick_controller is not None:
+            ticks, why = self.compiled_tick.run(n, self.data, self._observed, args)
+        else:
+            ticks, why = kernels.run_ticks(n, *args)
         return int(ticks), int(why)
 
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
@@ -542,13 +555,19 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
 
     # -- user hooks -----------------------------------------------------------------------------
 
-    def set_tick_controller(self, controller: TickController | None) -> None:
+    def set_tick_controller(self, controller: TickController | None, compiled: Any = None) -> None:
         """Install ``controller`` to run at every control tick (None removes it).
 
         The env only calls it (``controller(tick)`` -> 7 joint velocities, rad/s), so any
-        callable on a :class:`~hri_gym.safety.ControlTick` will do.
+        callable on a :class:`~hri_gym.safety.ControlTick` will do. ``compiled``: the same
+        controller for the fused loop (an object with ``run(n, data, frame, args) -> (ticks,
+        why)``, which runs up to ``n`` ticks of :func:`kernels.run_ticks` with ``args``, the
+        person's camera frame ``frame``, and leaves the ticks it cannot decide to
+        ``controller``, e.g.
+        :class:`~hri_gym.safety.compiled.CompiledTick`).
         """
         self.tick_controller = controller
+        self.compiled_tick = compiled if controller is not None else None
 
     #: The hook's name before issue 17.
     set_action_filter = set_tick_controller

@@ -236,21 +236,52 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
     robot-human contact.
     """
     for i in range(n):
-        t = time[0]
-        s = max(t, 0.0) * key_rate
-        if int(s) != key_frame or int(t * seen_rate + 1e-9) != seen_frame:
+        if not tick_command(
+            m_ptr, d_ptr, time, key_frame, key_rate, seen_frame, seen_rate, pos_a, pos_d, quat_a, quat_d,
+            mocap_pos, mocap_quat, first, torso, cartesian, motion, site, site_xmat, goal, gain, jacp, jacr, jac,
+            rot_err, twist, jjt, damping_eye, sol, qd_nominal,
+        ):
             return i, TICKS_PYTHON
-        blend(pos_a, pos_d, quat_a, quat_d, s - key_frame, mocap_pos, mocap_quat, first, torso)
-        if cartesian:
-            _resolve(m_ptr, d_ptr, motion, site, site_xmat, goal, gain, jacp, jacr, jac, rot_err, twist, jjt,
-                     damping_eye, sol, qd_nominal)
-        else:
-            qd_nominal[:] = motion
-        limit_command(qd_nominal, previous, qd_max, dqd_max, previous, ctrl)
-        native.mj_step(m_ptr, d_ptr)
-        if ncon[0] > 0 and _human_contact(ncon[0], contact[0], contact_geom, contact_size, pair, robot_geoms, human_geoms):
+        if tick_physics(
+            m_ptr, d_ptr, ncon, contact, contact_geom, contact_size, pair, qd_nominal, previous, qd_max, dqd_max,
+            ctrl, robot_geoms, human_geoms,
+        ):
             return i + 1, TICKS_CONTACT
     return n, TICKS_DONE
+
+
+@numba.njit(cache=True)
+def tick_command(  # pragma: no cover - compiled; the first half of HRIEnv._control_tick
+    m_ptr, d_ptr, time, key_frame, key_rate, seen_frame, seen_rate, pos_a, pos_d, quat_a, quat_d,
+    mocap_pos, mocap_quat, first, torso, cartesian, motion, site, site_xmat, goal, gain, jacp, jacr, jac,
+    rot_err, twist, jjt, damping_eye, sol, qd_nominal,
+):
+    """The tick's body blend and nominal joint velocity (into ``qd_nominal``): False, with
+    nothing done, where the person's key frame or camera frame changes at this tick."""
+    t = time[0]
+    s = max(t, 0.0) * key_rate
+    if int(s) != key_frame or int(t * seen_rate + 1e-9) != seen_frame:
+        return False
+    blend(pos_a, pos_d, quat_a, quat_d, s - key_frame, mocap_pos, mocap_quat, first, torso)
+    if cartesian:
+        _resolve(m_ptr, d_ptr, motion, site, site_xmat, goal, gain, jacp, jacr, jac, rot_err, twist, jjt,
+                 damping_eye, sol, qd_nominal)
+    else:
+        qd_nominal[:] = motion
+    return True
+
+
+@numba.njit(cache=True)
+def tick_physics(  # pragma: no cover - compiled; the second half of HRIEnv._control_tick
+    m_ptr, d_ptr, ncon, contact, contact_geom, contact_size, pair, qd, previous, qd_max, dqd_max, ctrl,
+    robot_geoms, human_geoms,
+):
+    """The command limits of ``qd`` (into ``previous``, the next tick's, and ``ctrl``),
+    ``mj_step`` and the contact check: True on a robot-human contact."""
+    limit_command(qd, previous, qd_max, dqd_max, previous, ctrl)
+    native.mj_step(m_ptr, d_ptr)
+    return ncon[0] > 0 and _human_contact(ncon[0], contact[0], contact_geom, contact_size, pair, robot_geoms,
+                                          human_geoms)
 
 
 @numba.njit(cache=True)

@@ -39,6 +39,10 @@ mju_cholFactor: Any = types.ExternalFunction("mju_cholFactor", types.int32(_P, _
 mju_cholSolve: Any = types.ExternalFunction("mju_cholSolve", types.void(_P, _P, _P, _I))
 mju_mat2Quat: Any = types.ExternalFunction("mju_mat2Quat", types.void(_P, _P))
 memcpy: Any = types.ExternalFunction("memcpy", types.void(_P, _P, types.uint64))
+mj_kinematics: Any = types.ExternalFunction("mj_kinematics", types.void(_P, _P))
+mj_comPos: Any = types.ExternalFunction("mj_comPos", types.void(_P, _P))
+#: libc's ``clock_gettime(clock, struct timespec *)`` (Linux: two int64, seconds and nanoseconds).
+clock_gettime: Any = types.ExternalFunction("clock_gettime", types.int32(_I, _P))
 
 
 @functools.cache

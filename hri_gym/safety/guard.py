@@ -27,7 +27,7 @@ import numpy as np
 from hri_gym.constants import N_ARM
 from hri_gym.geometry import CriticalPoints, SkeletonObstacle
 from hri_gym.geometry.kernels import region_margin
-from hri_gym.humans.skeleton import REGIONS
+from hri_gym.humans.skeleton import REGIONS, HumanPose
 from hri_gym.robot.model import RobotModel
 from hri_gym.safety.constraints import (
     JointAccelerationLimit,
@@ -132,6 +132,15 @@ class GuardedController(ABC):
         self.report.clear()
         self.person.reset()
         self._last_tick_time = -math.inf
+        self.frame_error: Exception | None = None
+
+    def observe(self, frame: HumanPose | None) -> None:
+        """Take in a camera frame between ticks (the next tick sees it as already taken in);
+        an error in it stops the next tick, as it would have inside the tick."""
+        try:
+            self.person.see(frame)
+        except Exception as err:  # kept for the next tick: the caller's loop must not raise
+            self.frame_error = err
 
     @property
     def obstacle(self) -> SkeletonObstacle | None:
@@ -175,7 +184,10 @@ class GuardedController(ABC):
         prev = _previous(tick)
         physical: JointBounds | None = None
         try:
-            self.person.see(tick.human)
+            self.observe(tick.human)
+            if self.frame_error is not None:
+                err, self.frame_error = self.frame_error, None
+                raise err
             q = np.asarray(tick.q, dtype=float)
             nominal = np.asarray(tick.qd_nominal, dtype=float)
             v_nominal = None if tick.v_nominal is None else np.asarray(tick.v_nominal, dtype=float)

@@ -68,6 +68,14 @@ class ActionFilterWrapper(gym.Wrapper):
         self._solve_max = max(self._solve_max, report.solve_time)
         return qd
 
+    def _absorb(self, ticks: int, margin: np.ndarray, solve_total: float, solve_max: float) -> None:
+        """Count ``ticks`` the controller ran compiled (none stopped or relaxed): their
+        smallest margin per region (m) and their total and largest solve time (s)."""
+        self._ticks += ticks
+        self._margin = np.fmin(self._margin, margin)
+        self._solve_total += solve_total
+        self._solve_max = max(self._solve_max, solve_max)
+
     def _info(self) -> dict[str, Any]:
         return {
             **self.controller.report.summary(),
@@ -116,6 +124,10 @@ class SafetyFilter(ActionFilterWrapper):
         d_safe: safe distance per region (m); default the env's own.
         k_sigma, eta_d, jacobians, entities, use_zeta: see :class:`FilterConfig`. The old
             keyword ``zeta`` is still accepted for ``use_zeta``, with a ``DeprecationWarning``.
+        compiled_tick: run the filter's ticks inside the env's fused loop
+            (:class:`~hri_gym.safety.compiled.CompiledTick`: the same decisions to rounding,
+            several times faster; the Python tick still runs every tick it cannot decide).
+            ValueError where this filter's settings cannot (e.g. another QP backend).
         **options: any other :class:`FilterConfig` field, e.g. ``on_infeasible="stop"`` (the
             thesis's behaviour when the QP has no solution; default ``"relax"``) or
             ``solver="daqp"``.
@@ -131,6 +143,7 @@ class SafetyFilter(ActionFilterWrapper):
         jacobians: int = 3,
         entities: tuple[str, ...] = ("ee",),
         use_zeta: bool = False,
+        compiled_tick: bool = False,
         **options: Any,
     ) -> None:
         if "zeta" in options:
@@ -156,6 +169,10 @@ class SafetyFilter(ActionFilterWrapper):
         )
         self.filter = VFIController(base.robot, config, predictor, dt=base.control_dt)
         super().__init__(env, self.filter)
+        if compiled_tick:
+            from hri_gym.safety.compiled import CompiledTick
+
+            base.set_tick_controller(self._tick, CompiledTick(self.filter, base.model, self._absorb))
 
     @property
     def config(self) -> FilterConfig:
