@@ -14,6 +14,7 @@ import numpy.typing as npt
 
 from hri_gym.constants import DEFAULT_D_SAFE, ENTITY_NAMES, N_ARM
 from hri_gym.envs import kernels, native
+from hri_gym.envs.fused import FusedLoop
 from hri_gym.envs.scene import HumanBody, human_geom_mask, robot_geom_mask
 from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.registry import make_human
@@ -29,7 +30,7 @@ ACTION_MODES = ("ee_velocity", "joint_velocity")
 CAMERAS = ("overview", "side", "top")
 
 
-class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
+class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
     """Base class of the hri-gym environments (see the registered subclasses for the tables).
 
     Args:
@@ -214,19 +215,6 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
         self._ee_xmat = d.site_xmat[self._ee_site]
         self._fused_args = self._fused_arguments() if native.available() else None
 
-    def _fused_arguments(self) -> tuple[Any, ...]:
-        """What :func:`kernels.run_ticks` takes that stays the same for the env's life."""
-        d = self.data
-        time, ncon, contact = native.data_views(d)
-        fields = native.data_fields()
-        assert fields is not None
-        self._pair = np.zeros(2, dtype=np.int32)
-        self._qd_nominal = np.zeros(N_ARM)
-        return (
-            self.model._address, d._address, time, ncon, contact, fields.contact_geom, fields.contact_size,
-            self._pair,
-        ), (d.mocap_pos, d.mocap_quat, self.body.first, self.body.torso), self._cartesian.scratch
-
     def _set_spaces(self) -> None:
         if self.action_mode == "ee_velocity":
             low = np.full(3, -self.max_ee_speed)
@@ -391,33 +379,6 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             )
         return qd
 
-    def _run_ticks(self, motion: np.ndarray, n: int) -> tuple[int, int]:
-        """Up to ``n`` ticks of :meth:`_control_tick` (no tick controller) in one compiled call
-        (:func:`kernels.run_ticks`, which says when it returns early and why)."""
-        assert self._fused_args is not None
-        mj, body, scratch = self._fused_args
-        if not self._body_clock_ok or self._body_frame < 0:
-            return 0, kernels.TICKS_PYTHON
-        b = self.body
-        cartesian = self.action_mode == "ee_velocity"
-        goal = self._attitude_goal() if cartesian else self._ee_rot0
-        # A held last frame blends at weight 0 whatever the clock says (key rate 0: frame 0).
-        key_frame, key_rate = (0, 0.0) if self._body_held else (self._body_frame, self.human.rate_hz)
-        if self.tick_controller is not None:
-            # The controller's state may hold the last command: the kernel writes a new one.
-            self._qd_cmd = self._qd_cmd.copy()
-        args = (
-            *mj, key_frame, key_rate, self._human_frame_index, self.human.rate_hz,
-            *b.keyframe_arrays, *body, cartesian, motion, self._ee_site, self._ee_xmat, goal,
-            self.orientation_gain, *scratch, self._qd_nominal, self._qd_cmd, self._qd_max, self._dqd_max,
-            self._ctrl_view, self._robot_geoms, self._human_geoms,
-        )
-        if self.tick_controller is not None:
-            ticks, why = self.compiled_tick.run(n, self.data, self._observed, args)
-        else:
-            ticks, why = kernels.run_ticks(n, *args)
-        return int(ticks), int(why)
-
     def _resolve_cartesian(self, v: np.ndarray) -> np.ndarray:
         """The joint velocity for the end-effector velocity ``v`` (:class:`CartesianResolver`;
         compiled where MuJoCo's library is visible to compiled code: the same calls in the
@@ -441,41 +402,6 @@ class HRIEnv(gym.Env[np.ndarray, np.ndarray], ABC):
             self.body.update(self.model, self.data, self.human.positions_at(t))
         else:
             self.body.blend(self.data, w)
-
-    def _set_body_keys(self, t: float) -> float | None:
-        """Set the body's key frames for time ``t`` where they change; the blend weight, or
-        None for a source without key frames."""
-        keys = self.human.keyframes(t)
-        if keys is None:
-            return None
-        k, a, b, w = keys
-        s = max(t, 0.0) * self.human.rate_hz
-        # Past the end of its motion (HumanSource.duration) the source holds its last frame:
-        # the blend no longer moves, whatever the clock. A hold before the end is not one: the
-        # source may come back to the clock within a camera frame.
-        self._body_held = (
-            k != int(s) and w == 0.0 and (end := self.human.duration) is not None and t >= end
-            and np.array_equal(a, b)
-        )
-        if k != self._body_frame:
-            self.body.set_keyframes(self.model, a, b)
-            self._body_frame = k
-            # The fused tick blends by the clock (HumanSource.keyframes' contract): a source
-            # whose frames follow another clock keeps the plain tick for the episode.
-            if not self._body_held and (k != int(s) or not (w == s - k or np.array_equal(a, b))):
-                self._body_clock_ok = False
-        return w
-
-    def _prepare_fused_tick(self, t: float) -> bool:
-        """What the plain tick does first at ``t`` outside the physics: the person's new key
-        frames and camera frame. Whether the fused tick can then run the tick (False: the
-        plain tick must, e.g. past the end of a clip, where the key frame stops following
-        the clock)."""
-        if self._set_body_keys(t) is None or not self._body_clock_ok:
-            return False
-        if int(t * self.human.rate_hz + 1e-9) != self._human_frame_index:
-            self._refresh_observed_human()
-        return self._body_held or self._body_frame == int(max(t, 0.0) * self.human.rate_hz)
 
     def _refresh_observed_human(self) -> None:
         t = self.data.time

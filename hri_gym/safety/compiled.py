@@ -85,7 +85,7 @@ class CompiledTick:
     ) -> None:
         why = unsupported(controller)
         if why:
-            raise ValueError(why)
+            raise ValueError(f"the compiled tick cannot run this filter: {why}")
         self.controller, self.absorb = controller, absorb
         cfg, rows = controller.config, controller._tick_rows
         assert rows is not None

@@ -125,9 +125,11 @@ class SafetyFilter(ActionFilterWrapper):
         k_sigma, eta_d, jacobians, entities, use_zeta: see :class:`FilterConfig`. The old
             keyword ``zeta`` is still accepted for ``use_zeta``, with a ``DeprecationWarning``.
         compiled_tick: run the filter's ticks inside the env's fused loop
-            (:class:`~hri_gym.safety.compiled.CompiledTick`: the same decisions to rounding,
+            (:class:`~hri_gym.safety.compiled.CompiledTick`: the same commands to rounding,
             several times faster; the Python tick still runs every tick it cannot decide).
-            ValueError where this filter's settings cannot (e.g. another QP backend).
+            None (default): where this filter's settings allow it
+            (:func:`~hri_gym.safety.compiled.unsupported` says why not); True: required
+            (ValueError with the reason where they do not); False: the Python tick only.
         **options: any other :class:`FilterConfig` field, e.g. ``on_infeasible="stop"`` (the
             thesis's behaviour when the QP has no solution; default ``"relax"``) or
             ``solver="daqp"``.
@@ -143,7 +145,7 @@ class SafetyFilter(ActionFilterWrapper):
         jacobians: int = 3,
         entities: tuple[str, ...] = ("ee",),
         use_zeta: bool = False,
-        compiled_tick: bool = False,
+        compiled_tick: bool | None = None,
         **options: Any,
     ) -> None:
         if "zeta" in options:
@@ -169,10 +171,15 @@ class SafetyFilter(ActionFilterWrapper):
         )
         self.filter = VFIController(base.robot, config, predictor, dt=base.control_dt)
         super().__init__(env, self.filter)
-        if compiled_tick:
-            from hri_gym.safety.compiled import CompiledTick
+        if compiled_tick is not False:
+            from hri_gym.safety.compiled import CompiledTick, unsupported
 
-            base.set_tick_controller(self._tick, CompiledTick(self.filter, base.model, self._absorb))
+            # An env with a fused loop has the hook's compiled slot (a stand-in may not).
+            why = unsupported(self.filter) if hasattr(base, "compiled_tick") else "the env has no fused loop"
+            if compiled_tick or not why:
+                if why:
+                    raise ValueError(f"compiled_tick=True: {why}")
+                base.set_tick_controller(self._tick, CompiledTick(self.filter, base.model, self._absorb))
 
     @property
     def config(self) -> FilterConfig:
