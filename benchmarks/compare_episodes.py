@@ -65,11 +65,35 @@ def compare(before: Path, after: Path) -> tuple[dict[str, tuple[float, int]], li
     return columns, sorted(set(a) - set(b)), sorted(set(b) - set(a)), len(common)
 
 
+def moved(before: Path, after: Path, tol: float) -> dict[str, list[str]]:
+    """The matched episodes where a result column differs by more than ``tol`` (numbers,
+    absolute) or at all (text), by experiment."""
+    a, b = _rows(before), _rows(after)
+    out: dict[str, list[str]] = {}
+    for key in sorted(set(a) & set(b)):
+        ra, rb = a[key], b[key]
+        for col in set(ra) | set(rb):
+            if col in TIMING_COLUMNS:
+                continue
+            va, vb = ra.get(col, ""), rb.get(col, "")
+            na, nb = _number(va), _number(vb)
+            if na is not None and nb is not None:
+                differs = (math.isnan(na) != math.isnan(nb)) or abs(na - nb) > tol
+            else:
+                differs = va != vb
+            if differs:
+                out.setdefault(ra.get("experiment", "?"), []).append(key)
+                break
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("before", type=Path)
     parser.add_argument("after", type=Path)
     parser.add_argument("--all", action="store_true", help="print the columns that agree exactly too")
+    parser.add_argument("--tol", type=float, default=None,
+                        help="also count, per experiment, the episodes with a result beyond this absolute difference")
     args = parser.parse_args(argv)
     columns, only_a, only_b, n = compare(args.before, args.after)
     print(f"{n} episodes in both; {len(only_a)} only before, {len(only_b)} only after")
@@ -83,6 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{same} more columns identical")
     for key in only_a[:10] + only_b[:10]:
         print("unmatched:", key)
+    if args.tol is not None:
+        changed = moved(args.before, args.after, args.tol)
+        print(f"episodes with a result beyond {args.tol:g}: {sum(map(len, changed.values()))} of {n}")
+        for experiment, keys in sorted(changed.items()):
+            print(f"{experiment:>32} {len(keys):5d}")
     return 0
 
 

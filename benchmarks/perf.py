@@ -9,13 +9,16 @@ end-effector as the robot entity. Rows:
 - bare ``mujoco.mj_step`` of that env's own model, at that state;
 - the env tick without a filter, with the VFI filter and constant-velocity prediction
   (``K_sigma = 0.2``), and with the filter and the default learned predictor
-  (:func:`hri_gym.humans.prediction.pretrained`): one ``env.step`` over its control ticks;
+  (:func:`hri_gym.humans.prediction.pretrained`): one ``env.step`` over its control ticks,
+  each filter row twice: the default (the compiled tick of :mod:`hri_gym.safety.compiled`
+  where it runs) and the Python tick (``compiled_tick=False``);
 - the geometry query (one robot point against the current + 50 predicted poses);
 - the QP solve per backend on the problems of a closed-loop filter run, and the largest
   difference of each backend's answers from daqp's;
 - the filter tick (:class:`~hri_gym.safety.VFIController` alone, closed loop, ``bench_filter.py``)
   and, side by side, our tick and DQ Robotics' build of the same problem
-  (``bench_filter_dqrobotics.py``; needs ``dqrobotics``), with the largest answer difference;
+  (``bench_filter_dqrobotics.py``; needs ``dqrobotics``), with the largest answer difference,
+  and the compiled tick's filter (what it adds to the env tick) against DQ Robotics' tick;
 - the predictor update (one core);
 - real-time factors of the three env ticks;
 - RL throughput: stable-baselines3 SAC and PPO training steps per second with and without
@@ -63,8 +66,9 @@ def filter_ticks(
 # -- the env scene ---------------------------------------------------------------------------
 
 
-def make_scene(predictor: str | None, control_hz: float = 1000.0) -> Any:
-    """The table's scene: ``predictor`` None (no filter), ``"constant"`` or ``"learned"``."""
+def make_scene(predictor: str | None, control_hz: float = 1000.0, compiled: bool | None = None) -> Any:
+    """The table's scene: ``predictor`` None (no filter), ``"constant"`` or ``"learned"``;
+    ``compiled``: the filter's ``compiled_tick`` (None: its default)."""
     import gymnasium as gym
 
     import hri_gym  # noqa: F401
@@ -73,9 +77,9 @@ def make_scene(predictor: str | None, control_hz: float = 1000.0) -> Any:
 
     env = gym.make("hri_gym/StaticTarget-v0", human="approach_stay_leave", control_hz=control_hz)
     if predictor == "constant":
-        env = SafetyFilter(env, predictor=ConstantVelocityPredictor(sigma_rate=0.1), k_sigma=0.2)
+        env = SafetyFilter(env, predictor=ConstantVelocityPredictor(sigma_rate=0.1), k_sigma=0.2, compiled_tick=compiled)
     elif predictor == "learned":
-        env = SafetyFilter(env, predictor=pretrained(), k_sigma=0.2)
+        env = SafetyFilter(env, predictor=pretrained(), k_sigma=0.2, compiled_tick=compiled)
     elif predictor is not None:
         raise ValueError(f"predictor must be None, 'constant' or 'learned'; got {predictor!r}")
     return env
@@ -90,7 +94,7 @@ class EnvTiming:
     ratio: float  # median over the blocks of each block's env time over its paired bare time
 
 
-def time_env(predictor: str | None, seconds: float, block: int = 10) -> EnvTiming:
+def time_env(predictor: str | None, seconds: float, block: int = 10, compiled: bool | None = None) -> EnvTiming:
     """Per-tick time of ``env.step`` with the person near, paired with bare ``mj_step``.
 
     The env steps in blocks of ``block`` policy steps; after each, its state is copied to a
@@ -104,7 +108,7 @@ def time_env(predictor: str | None, seconds: float, block: int = 10) -> EnvTimin
 
     from hri_gym.policies import GoToTarget
 
-    env = make_scene(predictor)
+    env = make_scene(predictor, compiled=compiled)
     base = env.unwrapped
     policy = GoToTarget()
     obs, info = env.reset(seed=0)
@@ -352,7 +356,10 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
     bare = time_env(None, 6.0 * scale)
     r["mj_step_us"] = bare.mj_step_us
     runs = {"env_tick": bare, "env_tick_filter_cv": time_env("constant", 2.0 * scale),
-            "env_tick_filter_learned": time_env("learned", 2.0 * scale)}
+            "env_tick_filter_learned": time_env("learned", 2.0 * scale),
+            "env_tick_filter_cv_python": time_env("constant", 2.0 * scale, compiled=False),
+            "env_tick_filter_learned_python": time_env("learned", 2.0 * scale, compiled=False)}
+    r["compiled_tick"] = bool(make_scene("constant").unwrapped.compiled_tick is not None)
     for key, run in runs.items():
         r[f"{key}_us"] = run.tick_us
         r[f"{key}_paired_mj_step_us"] = run.mj_step_us
@@ -386,6 +393,11 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
         r["filter_tick_ours_vs_dq_compiled_qp_us"] = compiled["ours_us"]
         r["dqrobotics_tick_compiled_qp_us"] = compiled["dq_us"]
         r["dq_speedup_compiled_qp"] = compiled["speedup"]
+        # The compiled tick's filter (the default where it runs): what it adds to the env tick
+        # in the table's scene, against DQ Robotics' tick of the bench's problem (the same
+        # person, predictor and zones; the bench drives the hand into the torso zone).
+        r["compiled_filter_us"] = r["env_tick_filter_cv_us"] - r["env_tick_us"]
+        r["dq_speedup_compiled_tick"] = r["dqrobotics_tick_compiled_qp_us"] / r["compiled_filter_us"]
     pred = time_predictors(int(2000 * scale))
     r["predictor_update_learned_us"] = pred["learned"]
     r["predictor_update_constant_us"] = pred["constant"]
@@ -407,8 +419,9 @@ def _bar(r: dict[str, Any], key: str) -> str:
     if key not in BARS or key not in r:
         return ""
     value, bar = r[key], BARS[key]
-    ok = value >= bar if key == "dq_speedup" else value <= bar
-    return f"{'met' if ok else 'NOT met'} ({'>=' if key == 'dq_speedup' else '<='} {bar:g})"
+    at_least = key.startswith("dq_speedup")
+    ok = value >= bar if at_least else value <= bar
+    return f"{'met' if ok else 'NOT met'} ({'>=' if at_least else '<='} {bar:g})"
 
 
 def table(r: dict[str, Any]) -> list[str]:
@@ -424,9 +437,15 @@ def table(r: dict[str, Any]) -> list[str]:
 
     tick("bare `mujoco.mj_step` (the env's model)", "mj_step_us", "rtf_mj_step")
     tick("env tick, no filter", "env_tick_us", "rtf_no_filter", "env_tick_vs_mj_step")
-    tick("+ VFI filter, constant velocity", "env_tick_filter_cv_us", "rtf_filter_cv", "env_tick_filter_cv_vs_mj_step")
-    tick("+ VFI filter, default learned predictor", "env_tick_filter_learned_us", "rtf_filter_learned",
-         "env_tick_filter_learned_vs_mj_step")
+    how = "compiled tick" if r.get("compiled_tick") else "Python tick"
+    tick(f"+ VFI filter, constant velocity ({how}, default)", "env_tick_filter_cv_us", "rtf_filter_cv",
+         "env_tick_filter_cv_vs_mj_step")
+    tick(f"+ VFI filter, default learned predictor ({how}, default)", "env_tick_filter_learned_us",
+         "rtf_filter_learned", "env_tick_filter_learned_vs_mj_step")
+    tick("+ VFI filter, constant velocity (Python tick)", "env_tick_filter_cv_python_us", "rtf_filter_cv_python",
+         "env_tick_filter_cv_python_vs_mj_step")
+    tick("+ VFI filter, default learned predictor (Python tick)", "env_tick_filter_learned_python_us",
+         "rtf_filter_learned_python", "env_tick_filter_learned_python_vs_mj_step")
     rows.append(("geometry query (1 point, 51 poses)", f"{r['geometry_query_us']:.1f} us", "", "", ""))
     for key in sorted(k for k in r if k.startswith("qp_solve_")):
         backend = key.removeprefix("qp_solve_").removesuffix("_us")
@@ -445,6 +464,10 @@ def table(r: dict[str, Any]) -> list[str]:
         rows.append(("our tick / DQ Robotics' tick, both with goldfarb_idnani",
                      f"{r['filter_tick_ours_vs_dq_compiled_qp_us']:.1f} / {r['dqrobotics_tick_compiled_qp_us']:.1f} us",
                      f"{r['dq_speedup_compiled_qp']:.2f}x ours", "", ""))
+        if "dq_speedup_compiled_tick" in r:
+            rows.append(("compiled tick's filter (env tick with it less without) / DQ Robotics' tick, goldfarb_idnani",
+                         f"{r['compiled_filter_us']:.1f} / {r['dqrobotics_tick_compiled_qp_us']:.1f} us",
+                         f"{r['dq_speedup_compiled_tick']:.2f}x ours", "", _bar({**r, "dq_speedup": r["dq_speedup_compiled_tick"]}, "dq_speedup")))
         rows.append(("ours vs DQ Robotics: largest answer difference", f"{r['dq_max_diff']:.1e} rad/s",
                      f"{r['dq_disagree_ticks']:.0f} ticks differ", "", "<= 1e-6" if r["dq_max_diff"] <= 1e-6 else "NOT <= 1e-6"))
     else:

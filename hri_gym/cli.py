@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from hri_gym.constants import DEFAULT_D_SAFE, REGIONS
+from hri_gym.constants import DEFAULT_BACKEND, DEFAULT_D_SAFE, REGIONS
 from hri_gym.humans.prediction.registry import PREDICTORS, canonical_name, make_predictor
 
 if TYPE_CHECKING:
@@ -79,7 +79,7 @@ def _parser() -> argparse.ArgumentParser:
     # Validated by FilterConfig (one list of the options), reported as a clear error.
     run.add_argument("--on-infeasible", default="relax",
                      help="with --filter: when the QP has no solution, 'relax' the distance rows (default) or 'stop' (the thesis)")
-    run.add_argument("--solver", default="piqp", help="with --filter: the QP backend, 'piqp' (default), 'daqp' (about twice as fast) or 'goldfarb_idnani' (compiled, about four times)")
+    run.add_argument("--solver", default=DEFAULT_BACKEND, help="with --filter: the QP backend, 'goldfarb_idnani' (default: compiled, exact; the compiled tick's), 'daqp' or 'piqp' (interior point, about four times slower)")
 
     sub.add_parser("scenarios", help="list the scripted human scenarios")
 

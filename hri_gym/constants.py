@@ -9,7 +9,7 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Final
 
-__all__ = ["DEEP", "DEFAULT_D_SAFE", "ENTITY_NAMES", "N_ARM", "REGIONS", "SKELETON_RATE_HZ"]
+__all__ = ["DEEP", "DEFAULT_BACKEND", "DEFAULT_D_SAFE", "ENTITY_NAMES", "N_ARM", "REGIONS", "SKELETON_RATE_HZ"]
 
 #: Joints of the Panda's arm (the fingers not counted): the size of a joint-velocity command.
 N_ARM: Final = 7
@@ -21,6 +21,11 @@ REGIONS: Final[tuple[str, ...]] = ("arms", "torso", "head")
 #: Robot points the metrics (and the safety filter) can measure by name; each is a site
 #: ``<name>_site`` of the Panda MJCF (any other entity names one of its bodies).
 ENTITY_NAMES: Final[tuple[str, ...]] = ("ee", "hand", "joint7", "joint6", "joint5")
+
+#: The safety filter's QP backend unless told otherwise (``hri_gym.safety.qp.BACKENDS``):
+#: exact where piqp stops at its tolerance, about four times as fast on the filter's problems,
+#: and the one the compiled tick calls (``hri-gym bench perf`` measures all three; issue 16).
+DEFAULT_BACKEND: Final = "goldfarb_idnani"
 
 #: Default safe distance (m) per region: the thesis's test 8 (arms 0.4, torso 0.5, head 0.6).
 DEFAULT_D_SAFE: Final = MappingProxyType({"arms": 0.4, "torso": 0.5, "head": 0.6})

@@ -23,6 +23,7 @@ def test_perf_table_measures_every_row_in_one_run(tmp_path) -> None:
     r = measure(quick=True, rl=False)
     for key in (
         "mj_step_us", "env_tick_us", "env_tick_filter_cv_us", "env_tick_filter_learned_us",
+        "env_tick_filter_cv_python_us", "env_tick_filter_learned_python_us",
         "geometry_query_us", "qp_solve_piqp_us", "qp_solve_daqp_us", "qp_solve_goldfarb_idnani_us",
         "qp_backends_max_diff",
         "filter_tick_us", "predictor_update_learned_us", "rtf_no_filter", "rtf_filter_cv",

@@ -154,3 +154,20 @@ def test_unsupported_settings_are_refused_with_the_reason() -> None:
     with pytest.raises(ValueError, match="timeout"):
         SafetyFilter(gym.make("hri_gym/StaticTarget-v0"), solve_timeout=0.01, compiled_tick=True)
     assert kernels.TICKS_PYTHON != kernels.TICKS_DONE
+
+
+def test_a_deep_copy_runs_on_its_own_data() -> None:
+    import copy
+
+    env = _filtered()
+    policy = GoToTarget()
+    obs, info = env.reset(seed=0)
+    for _ in range(60):
+        obs, _, _, _, info = env.step(policy(obs, info))
+    twin = copy.deepcopy(env)
+    assert twin.unwrapped.compiled_tick._kin is not env.unwrapped.compiled_tick._kin
+    for _ in range(30):
+        action = policy(obs, info)
+        obs, _, _, _, info = env.step(action)
+        obs_twin, _, _, _, _ = twin.step(action)
+        np.testing.assert_array_equal(obs, obs_twin)

@@ -96,7 +96,7 @@ class CompiledTick:
         self._kin = mujoco.MjData(model)  # the kinematics' own data (see the module)
         human = rows.human
         self._rows = rows
-        self._static = (
+        self._static: tuple[Any, ...] = (
             self._kin._address, self._kin.qpos, self._kin.site_xpos,
             np.array([model.site(f"{e}_site").id for e in entities], dtype=np.int32), int(model.site("ee_site").id),
             entities.index("ee") if entities[0] == "ee" else -1, np.zeros((3, model.nv)),
@@ -135,6 +135,8 @@ class CompiledTick:
         ``(ticks done, why)`` as it returns them (0 ticks and ``TICKS_PYTHON`` where the
         Python tick must run the next one)."""
         self.controller.observe(frame)
+        if self._static[0] != self._kin._address:  # a deep copy: its own data, not the original's
+            self._static = (self._kin._address, self._kin.qpos, self._kin.site_xpos, *self._static[3:])
         person = self.person()
         if person is None:
             return 0, kernels.TICKS_PYTHON

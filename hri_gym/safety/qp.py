@@ -18,6 +18,7 @@ from typing import ClassVar
 import numba
 import numpy as np
 
+from hri_gym.constants import DEFAULT_BACKEND
 from hri_gym.safety import dense_qp
 
 #: The QP backends :class:`QPSolver` can use.
@@ -229,7 +230,7 @@ class QPSolver:
     """Solves :class:`FilterProblem` with one backend.
 
     Args:
-        backend: ``"piqp"``, ``"daqp"`` or ``"goldfarb_idnani"``.
+        backend: ``"piqp"``, ``"daqp"`` or ``"goldfarb_idnani"`` (:data:`~hri_gym.constants.DEFAULT_BACKEND`).
         tolerance: largest constraint violation accepted on the returned point.
         max_iter: iteration limit; ``None`` for the backend's own (piqp 40, the active-set
             ones 1000).
@@ -240,7 +241,7 @@ class QPSolver:
     solved before.
     """
 
-    def __init__(self, backend: str = "piqp", tolerance: float = 1e-6, max_iter: int | None = None) -> None:
+    def __init__(self, backend: str = DEFAULT_BACKEND, tolerance: float = 1e-6, max_iter: int | None = None) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"unknown QP backend {backend!r}; choose from {', '.join(BACKENDS)}")
         self.backend = backend

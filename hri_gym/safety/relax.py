@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hri_gym.constants import DEFAULT_BACKEND
 from hri_gym.safety.qp import FilterProblem, QPSolver, stop_command
 
 #: Weight of the squared slacks (per (m/s)^2) against the nominal-tracking cost.
@@ -62,7 +63,7 @@ class Relaxation:
         backend: the QP backend for both stages (see :class:`~hri_gym.safety.qp.QPSolver`).
     """
 
-    def __init__(self, backend: str = "piqp") -> None:
+    def __init__(self, backend: str = DEFAULT_BACKEND) -> None:
         self.backend = backend
         self.reset()
 

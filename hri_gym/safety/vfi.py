@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hri_gym.constants import DEFAULT_D_SAFE
+from hri_gym.constants import DEFAULT_BACKEND, DEFAULT_D_SAFE
 from hri_gym.geometry import CriticalPoints, SkeletonObstacle
 from hri_gym.humans.prediction import Predictor
 from hri_gym.humans.skeleton import REGIONS
@@ -62,14 +62,15 @@ class FilterConfig:
             ``"stop"``: stop, as the thesis does (each row first cut to what the joint box
             reaches in one tick, so that only rows that conflict with each other stop it:
             the thesis had no acceleration limit).
-        solver: the QP backend, ``"piqp"`` (default), ``"daqp"`` or ``"goldfarb_idnani"``
-            (:mod:`hri_gym.safety.dense_qp`, compiled). The two active-set ones are exact
-            where piqp stops at its interior-point tolerance (up to about 5e-5 rad/s off), and
-            about two and four times as fast on this filter's problems (``hri-gym bench perf``
-            measures each); they agree with each other to 1e-14. Switching moves the
-            benchmark's relax-heavy episodes (issue 16: 32 of the quick prediction run's 96
-            episodes, minimum distances by up to 4 cm), so piqp stays the default until the
-            suite's published results are rerun with another.
+        solver: the QP backend, ``"goldfarb_idnani"`` (default, :data:`~hri_gym.constants.DEFAULT_BACKEND`:
+            :mod:`hri_gym.safety.dense_qp`, compiled; the compiled tick of
+            :class:`~hri_gym.safety.SafetyFilter` calls it), ``"daqp"`` or ``"piqp"``. The two
+            active-set ones are exact where piqp stops at its interior-point tolerance (up to
+            about 5e-5 rad/s off); they agree with each other to 1e-14 and are about four and
+            two times as fast as piqp on this filter's problems (``hri-gym bench perf``). piqp
+            was the default until issue 16: the benchmark suite's results with each are in
+            ``benchmarks/results/2026-12-17-gi/`` (relax-heavy episodes move, as with any
+            change of the command at the solver's tolerance).
     """
 
     d_safe: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_D_SAFE))
@@ -88,7 +89,7 @@ class FilterConfig:
     max_rejected_frames: int = 3
     solve_timeout: float | None = None
     on_infeasible: str = "relax"
-    solver: str = "goldfarb_idnani"
+    solver: str = DEFAULT_BACKEND
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "d_safe", check_d_safe(self.d_safe, self.d_safe))
