@@ -96,6 +96,7 @@ class CompiledTick:
         self._kin = mujoco.MjData(model)  # the kinematics' own data (see the module)
         human = rows.human
         self._rows = rows
+        # In the order _filter_tick unpacks it.
         self._static: tuple[Any, ...] = (
             self._kin._address, self._kin.qpos, self._kin.site_xpos,
             np.array([model.site(f"{e}_site").id for e in entities], dtype=np.int32), int(model.site("ee_site").id),
@@ -118,15 +119,12 @@ class CompiledTick:
         """The tracker's state for the next ticks, or None where the Python tick must run
         (no trusted person, a region's joints missing, a replaced problem)."""
         ctl = self.controller
-        tracker, obstacle = ctl.person, ctl.person.obstacle
-        if ctl.frame_error is not None or obstacle is None or tracker._problem or obstacle.has_velocities or obstacle.missing[ctl.active].any():
+        obstacle, fresh = ctl.person.obstacle, ctl.person.freshness()
+        if ctl.frame_error is not None or obstacle is None or fresh is None or obstacle.has_velocities:
             return None
-        if not ctl._default_problem(self._rows):
+        if obstacle.missing[ctl.active].any() or not ctl._default_problem(self._rows):
             return None
-        return (
-            float(tracker.gate.accepted_time), tracker.max_frame_age, float(tracker._prediction_made_at),
-            float(tracker._prediction_horizon), *obstacle.kernel_arrays,
-        )
+        return (*fresh, *obstacle.kernel_arrays)
 
     def run(self, n: int, data: mujoco.MjData, frame: HumanPose | None, args: tuple[Any, ...]) -> tuple[int, int]:
         """Up to ``n`` ticks of the env's fused loop (``args``: what
@@ -147,7 +145,8 @@ class CompiledTick:
         ticks, why = _run(n, *args, data.qpos, self._static, person, stats)  # type: ignore[call-arg]
         if ticks:
             self._report()
-            self.absorb(int(ticks), stats[_MARGIN_MIN:_MARGIN_MIN + 3].copy(), stats[_SOLVE_SUM], stats[_SOLVE_MAX])
+            margin = stats[_MARGIN_MIN:_MARGIN_MIN + 3].copy()
+            self.absorb(int(ticks), margin, float(stats[_SOLVE_SUM]), float(stats[_SOLVE_MAX]))
         return int(ticks), int(why)
 
     def _report(self) -> None:

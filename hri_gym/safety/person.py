@@ -84,6 +84,18 @@ class PersonTracker:
             return PREDICTION_STALE
         return ""
 
+    def freshness(self) -> tuple[float, float, float, float] | None:
+        """What :meth:`reason` checks at a time ``t`` once a frame is trusted, for compiled
+        code: ``(frame time, max_frame_age, prediction time, prediction horizon)``, stale where
+        ``t - frame time > max_frame_age`` or ``t - prediction time > horizon``; None while the
+        tracker has a reason not to trust the person whatever the time."""
+        if self._problem:
+            return None
+        return (
+            float(self.gate.accepted_time), self.max_frame_age, float(self._prediction_made_at),
+            float(self._prediction_horizon),
+        )
+
     def _build(self, frame: HumanPose) -> None:
         current = frame.positions
         velocity = None
