@@ -8,9 +8,13 @@ Issue 3: side by side in one run, the same QP built (a) by :meth:`VFIController.
 ``dqrobotics``: the robot's pose and translation Jacobian from
 ``FrankaEmikaPandaRobot.kinematics()`` and each row's distance and distance Jacobian from
 ``DQ_Geometry`` and ``DQ_Kinematics.point_to_{point,line,plane}_distance_jacobian``. Both
-problems are solved by the filter's default QP backend (two :class:`QPSolver` instances); the joint velocities must agree
-to 1e-6 (printed as PASS/FAIL, never asserted here), and the table gives each side's tick time
-(row building + solve, ``time.perf_counter``) and the speed ratio ours/DQ (< 1: ours faster).
+problems are solved by the filter's QP backend; the joint velocities must agree to 1e-6
+(printed as PASS/FAIL, never asserted here), and the table gives each side's tick time
+(``time.perf_counter``; ours: the controller's own ``prepare()`` then ``decide()``, i.e. bounds,
+kinematics, query, rows, objective and solve; DQ's: its row building and the solve) and the
+speed ratio ours/DQ (< 1: ours faster). The numbers below are from an earlier session (piqp
+as the default, ours then built the problem with ``build_problem``); ``hri-gym bench perf``
+has the current ones.
 
 The scenario: a scripted person (``ScriptedHuman("approach_stay_leave", seed=0,
 floor_z=-0.8)``) standing close to the robot (from t = 4.5 s, the end of the approach), the
