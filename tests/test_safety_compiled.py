@@ -132,14 +132,18 @@ def test_the_env_runs_most_ticks_compiled_and_counts_them() -> None:
 
 def test_a_frame_that_fails_stops_the_next_tick() -> None:
     """A camera frame taken in between ticks that raises stops the tick it belongs to, with
-    the error, as inside the Python tick."""
+    the error, as inside the Python tick (the env takes each new frame in before the compiled
+    tick runs)."""
     env = _filtered()
     filt = env.filter
     policy = GoToTarget()
     obs, info = env.reset(seed=0)
     for _ in range(20):
         obs, _, _, _, info = env.step(policy(obs, info))
-    filt.person.see = lambda frame: (_ for _ in ()).throw(RuntimeError("camera gone"))  # type: ignore[method-assign]
+    def broken(frame: Any) -> None:
+        raise RuntimeError("camera gone")
+
+    filt.person.see = broken  # type: ignore[method-assign]
     obs, _, _, _, info = env.step(policy(obs, info))
     sf = info["safety_filter"]
     assert sf["stopped_ticks"] > 0 and reasons.FILTER_ERROR in sf["reasons"]

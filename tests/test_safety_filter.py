@@ -541,7 +541,7 @@ def test_a_cold_solver_at_its_iteration_limit_does_not_stop_the_robot() -> None:
     """The hard solve runs out of iterations on a problem that has a solution: the relaxed
     problem finds that out and its solution, which keeps every row, is sent."""
     filt = make_filter(d_safe=HEAD_ONLY)
-    filt.solver = QPSolver(max_iter=1)
+    filt.solver = QPSolver("piqp", max_iter=1)  # an interior point started cold
     body = head_first(frame(), 0.62)  # just outside the zone, the nominal heading into it
     tick = make_tick(qd_nominal=resolve([-0.3, 0.0, 0.0]), human=pose(body))
     qd = filt(tick)
