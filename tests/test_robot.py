@@ -507,3 +507,22 @@ def test_any_body_of_the_mjcf_is_a_frame(robot: RobotModel) -> None:
         for body in ("panda_link4", "panda_link6", "panda_hand"):
             assert robot.has_frame(body)
             np.testing.assert_allclose(robot.frame_position(body, q), data.xpos[model.body(body).id], atol=1e-12)
+
+
+def test_a_copied_or_unpickled_model_follows_its_own_configuration() -> None:
+    """The placements the model reads are references into its Pinocchio data: a copy's must
+    be into the copy's (not frozen at the moment of copying)."""
+    import copy
+    import pickle
+
+    robot = RobotModel.panda()
+    q0 = np.array(robot.q_home)
+    robot.forward(q0)
+    q1 = q0 + 0.3
+    expected = RobotModel.panda().frame_position("ee", q1)
+    for twin in (copy.deepcopy(robot), pickle.loads(pickle.dumps(robot))):
+        positions, jacobians = np.zeros((1, 3)), np.zeros((1, 3, 7))
+        twin.frames_into(q1, ("ee",), positions, jacobians)
+        np.testing.assert_allclose(positions[0], expected, atol=1e-12)
+        np.testing.assert_allclose(twin.frame_position("ee"), expected, atol=1e-12)
+    np.testing.assert_allclose(robot.frame_position("ee", q0), RobotModel.panda().frame_position("ee", q0), atol=1e-12)

@@ -24,8 +24,8 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def _filtered(human: str = "approach_stay_leave", **options: Any) -> Any:
-    env = gym.make("hri_gym/StaticTarget-v0", human=human)
+def _filtered(human: str = "approach_stay_leave", env_options: dict[str, Any] | None = None, **options: Any) -> Any:
+    env = gym.make("hri_gym/StaticTarget-v0", human=human, **(env_options or {}))
     options = {"predictor": ConstantVelocityPredictor(sigma_rate=0.1), "k_sigma": 0.2} | options
     return SafetyFilter(env, compiled_tick=True, **options)
 
@@ -45,7 +45,7 @@ def _tick_pairs(env: Any, steps: int, seed: int = 0) -> dict[str, Any]:
             out["python"] += 1
             return ticks, why
         out["compiled"] += 1
-        qd, report = base._qd_cmd.copy(), filt.report.summary()
+        qd, report, solver_status = base._qd_cmd.copy(), filt.report.summary(), filt.report.solver_status
         mujoco.mj_copyData(base.data, base.model, saved)
         base._qd_cmd, filt._last_tick_time = previous, last
         contact = base._control_tick(motion)  # the Python tick from the same state
@@ -53,7 +53,8 @@ def _tick_pairs(env: Any, steps: int, seed: int = 0) -> dict[str, Any]:
         out["statuses"].add(again["status"])
         out["worst"] = max(out["worst"], float(np.abs(qd - base._qd_cmd).max()))
         assert report["status"] == again["status"] == "ok"
-        assert report["n_rows"] == again["n_rows"] and report["solve_time"] >= 0
+        assert report["n_rows"] == again["n_rows"] and report["active_rows"] == again["active_rows"]
+        assert solver_status == filt.report.solver_status and report["solve_time"] >= 0
         np.testing.assert_allclose(list(report["margin"].values()), list(again["margin"].values()), atol=1e-12)
         return 1, kernels.TICKS_CONTACT if contact else kernels.TICKS_PYTHON
 
@@ -86,6 +87,39 @@ def test_other_settings_command_what_the_python_tick_does(options: dict[str, Any
     out = _tick_pairs(_filtered(**options), 150)
     assert out["worst"] < 1e-9
     assert out["compiled"] > 0.5 * (out["compiled"] + out["python"])
+
+
+def test_a_lossy_camera_hands_every_stale_tick_to_python() -> None:
+    """Dropped, late and covered frames with a short frame age: the compiled tick runs only
+    the ticks the Python tick solves or passes, never one it stops (stale person, covered
+    camera, lost joints)."""
+    from hri_gym.humans.perception import PerceptionModel
+
+    camera = PerceptionModel(drop_rate=0.6, joint_loss_rate=0.005, covered=((1.0, 1.3),), latency=0.1, noise_std=0.005)
+    out = _tick_pairs(_filtered(env_options={"perception": camera}, max_frame_age=0.15), 150)
+    assert out["worst"] < 1e-9
+    assert "stopped" in out["statuses"] and out["compiled"] > 0 and out["python"] > 0
+
+
+def test_a_solver_put_in_after_construction_is_respected() -> None:
+    """The compiled tick reads the filter's solver at each run: another backend hands every
+    tick to the Python tick; another iteration limit is the one it solves with."""
+    from hri_gym.safety.qp import QPSolver
+
+    env = _filtered()
+    base = env.unwrapped
+    policy = GoToTarget()
+    obs, info = env.reset(seed=0)
+    env.filter.solver = QPSolver("daqp")
+    ran = 0
+    for _ in range(30):
+        before = base.compiled_tick.stats.copy()
+        obs, _, _, _, info = env.step(policy(obs, info))
+        ran += int(base.compiled_tick.stats[1] > 0 and not np.array_equal(before, base.compiled_tick.stats))
+    assert ran == 0
+    env.filter.solver = QPSolver("goldfarb_idnani", max_iter=7)
+    env.step(policy(obs, info))
+    assert base.compiled_tick._static[-3] == 7
 
 
 def test_a_compiled_step_reports_like_a_python_step() -> None:
@@ -146,7 +180,7 @@ def test_a_frame_that_fails_stops_the_next_tick() -> None:
     filt.person.see = broken  # type: ignore[method-assign]
     obs, _, _, _, info = env.step(policy(obs, info))
     sf = info["safety_filter"]
-    assert sf["stopped_ticks"] > 0 and reasons.FILTER_ERROR in sf["reasons"]
+    assert sf["stopped_ticks"] == sf["ticks"] > 0 and sf["reasons"] == [reasons.FILTER_ERROR]
     assert "camera gone" in sf["reason"]
 
 
@@ -166,7 +200,7 @@ def test_a_deep_copy_runs_on_its_own_data() -> None:
     env = _filtered()
     policy = GoToTarget()
     obs, info = env.reset(seed=0)
-    for _ in range(60):
+    for _ in range(110):  # the person close: the filter solves and relaxes
         obs, _, _, _, info = env.step(policy(obs, info))
     twin = copy.deepcopy(env)
     assert twin.unwrapped.compiled_tick._kin is not env.unwrapped.compiled_tick._kin

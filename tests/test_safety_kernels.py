@@ -209,3 +209,34 @@ def test_prepare_keeps_the_bounds_of_bounds_whatever_the_previous_command() -> N
         for got, want in ((state.physical, physical), (state.full, full)):
             np.testing.assert_array_equal(got.lower, want.lower)
             np.testing.assert_array_equal(got.upper, want.upper)
+
+
+def test_rows_of_an_earlier_query_are_not_used_for_another_problem() -> None:
+    """state_at() assembles the rows with the query; a constraint added after it makes the
+    next tick build its problem, with the new rows (not the ones left from state_at)."""
+    from hri_gym.humans.skeleton import HumanPose
+    from hri_gym.safety.constraints import Rows
+    from hri_gym.safety.tick import ControlTick
+    from tests.people import STANDING
+
+    robot = RobotModel.panda()
+
+    def tick(t: float, nominal: list[float]) -> ControlTick:
+        k = ControlTick(0.001)
+        k.time, k.q, k.qd, k.qd_nominal = t, np.array(robot.q_home), np.zeros(7), np.asarray(nominal, float)
+        k.v_nominal, k.qd_previous = None, np.zeros(7)
+        k.human = HumanPose(STANDING + np.array([2.5, 0.0, -0.8]), time=0.0)
+        return k
+
+    class NoJoint1Forward:
+        def compute(self, state: object) -> Rows:
+            g = np.zeros((1, 7))
+            g[0, 0] = 1.0
+            return Rows(g, np.zeros(1), ("custom",), np.ones(1), np.full(1, -1))
+
+    filt = VFIController(robot, FilterConfig(), dt=0.001)
+    filt(tick(0.0, [0.0] * 7))
+    filt.state_at(tick(0.001, [0.0] * 7))
+    filt.constraints = [*filt.constraints, NoJoint1Forward()]  # type: ignore[list-item]
+    qd = filt(tick(0.002, [0.001, 0, 0, 0, 0, 0, 0]))
+    assert filt.report.n_rows == 5 and qd[0] <= 1e-9

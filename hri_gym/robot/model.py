@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -177,9 +178,7 @@ class RobotModel:
         self._frame_ids: dict[str, int] = {
             name: self.pin_model.getFrameId(site) for name, site in FRAME_SITES.items()
         }
-        # Placements held once (references into pin_data, updated in place by Pinocchio):
-        # reading them is several times cheaper than indexing pin_data.oMf at each call.
-        self._placements = {name: self.pin_data.oMf[fid] for name, fid in self._frame_ids.items()}
+        self._bind_placements()
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
         self.q_home = self._validated(q_home, "q_home").copy()
@@ -235,6 +234,17 @@ class RobotModel:
             f"unknown robot frame {name!r}; valid names: {', '.join(self.frame_names)}, or any "
             "body or joint of the MJCF (e.g. 'panda_link4')"
         )
+
+    def _bind_placements(self) -> None:
+        # Placements held once (references into pin_data, updated in place by Pinocchio):
+        # reading them is several times cheaper than indexing pin_data.oMf at each call.
+        self._placements = {name: self.pin_data.oMf[fid] for name, fid in self._frame_ids.items()}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # A copy or an unpickled model has its own pin_data: its placements must be references
+        # into it, not copies of the original's (which would stay at the copy's moment).
+        self.__dict__.update(state)
+        self._bind_placements()
 
     def _register(self, name: object) -> None:
         # Any other frame Pinocchio parsed from the MJCF (bodies, joints) is accepted by name.

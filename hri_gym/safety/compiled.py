@@ -13,7 +13,12 @@ the rows, the nominal's check, the solve and the clip into the bounds. Two thing
   the Python tick) where the Python tick asks Pinocchio, and the products are plain loops
   where it calls numpy: the numbers agree to rounding (~1e-15), not to the bit
   (``tests/test_safety_compiled.py`` holds the two together along closed-loop episodes);
-- the state it leaves is the report and the wrapper's counts, not :attr:`GuardedController.state`.
+- the state it leaves is the report and the wrapper's counts, not :attr:`GuardedController.state`;
+- its ``solve_time`` is the compiled solve's alone (the Python tick's also covers the call into
+  it), so the two paths' solve times are not comparable.
+
+It reads the filter's solver and the rows' settings at every run (a solver put in later, with
+another backend or iteration limit, is respected: another backend hands every tick to Python).
 
 Whatever the compiled tick cannot decide it leaves to the Python tick, which then runs that
 tick in full: a new camera frame (the tracker, the predictor and the obstacle are Python), a
@@ -46,6 +51,7 @@ __all__ = ["CompiledTick"]
 
 _CLOCK_MONOTONIC = 1  # Linux's id; time.perf_counter reads the same clock
 _NULL = np.uint64(0)  # no rotation Jacobian
+_BACKEND = "goldfarb_idnani"  # the QP backend the compiled tick calls (hri_gym.safety.dense_qp)
 
 # The stats array: what the Python side reads back after a run.
 (_LAST_TIME, _TICKS, _SOLVE_SUM, _SOLVE_MAX, _N_ROWS, _ACTIVE, _SOLVE_TIME, _SOLVED) = range(8)
@@ -60,8 +66,8 @@ def unsupported(controller: VFIController) -> str:
         return "the compiled tick needs MuJoCo's library visible to compiled code and Linux's clock"
     if type(controller) is not VFIController or controller._tick_rows is None:
         return "only VFIController's own tick without the person's velocity (use_zeta=False) is compiled"
-    if cfg.solver != "goldfarb_idnani":
-        return f"the compiled tick solves with goldfarb_idnani; this filter's backend is {cfg.solver!r}"
+    if cfg.solver != _BACKEND:
+        return f"the compiled tick solves with {_BACKEND}; this filter's backend is {cfg.solver!r}"
     if cfg.solve_timeout is not None:
         return "a wall-clock solve timeout is checked by the Python tick only"
     if any(e not in ENTITY_NAMES for e in cfg.entities):
@@ -87,42 +93,56 @@ class CompiledTick:
         if why:
             raise ValueError(f"the compiled tick cannot run this filter: {why}")
         self.controller, self.absorb = controller, absorb
-        cfg, rows = controller.config, controller._tick_rows
+        self._model = model
+        self._kin = mujoco.MjData(model)  # the kinematics' own data (see the module)
+        self.stats = np.zeros(_N_STATS)
+        self._built: tuple[Any, ...] = ()
+        self._static: tuple[Any, ...] = ()
+
+    def _settings(self) -> tuple[Any, ...]:
+        """What the compiled tick copies from the filter (its data, solver and rows' settings):
+        a change (a replaced solver, an edited gain, a deep copy's own data) rebuilds it."""
+        ctl = self.controller
+        rows, solver = ctl._tick_rows, ctl.solver
+        assert rows is not None
+        return (
+            self._kin._address, id(solver), solver.backend, solver.max_iter, solver.tolerance,
+            ctl.range_limit.gain, rows.human.eta_d, rows.human.one_jacobian, rows.floor.height, rows.floor.eta,
+        )
+
+    def _build(self) -> tuple[Any, ...]:
+        """The arguments of :func:`_filter_tick` that stay between runs, in the order it
+        unpacks them."""
+        ctl, model = self.controller, self._model
+        cfg, rows = ctl.config, ctl._tick_rows
         assert rows is not None
         entities = cfg.entities
         n_e, k = len(entities), rows.k
         m = k + n_e
-        self.stats = np.zeros(_N_STATS)
-        self._kin = mujoco.MjData(model)  # the kinematics' own data (see the module)
         human = rows.human
-        self._rows = rows
-        # In the order _filter_tick unpacks it.
-        self._static: tuple[Any, ...] = (
+        return (
             self._kin._address, self._kin.qpos, self._kin.site_xpos,
             np.array([model.site(f"{e}_site").id for e in entities], dtype=np.int32), int(model.site("ee_site").id),
             entities.index("ee") if entities[0] == "ee" else -1, np.zeros((3, model.nv)),
             np.zeros((n_e, 3)), np.zeros((n_e, 3, N_ARM)), np.zeros((3, N_ARM)),
-            controller._qd_max, controller._qdd_step, controller._q_min, controller._q_max,
-            float(controller.range_limit.gain), np.zeros((4, N_ARM)),
-            rows._floats, rows._ints, rows._zero, controller.active, np.zeros(3),
-            human.active_regions, human.eta_d, human.one_jacobian, human.MIN_SCALE_DISTANCE,
-            rows.floor.height, rows.floor.eta, cfg.on_infeasible == "stop",
+            ctl._qd_max, ctl._qdd_step, ctl._q_min, ctl._q_max, float(ctl.range_limit.gain), np.zeros((4, N_ARM)),
+            rows._floats, rows._ints, rows._zero, ctl.active, np.zeros(3),
+            human.active_regions, float(human.eta_d), bool(human.one_jacobian), human.MIN_SCALE_DISTANCE,
+            float(rows.floor.height), float(rows.floor.eta), cfg.on_infeasible == "stop",
             (np.zeros((k, 3)), np.zeros(m), np.zeros(m), np.zeros(k, dtype=np.int64), np.zeros(m, dtype=np.int64),
              np.zeros((k, N_ARM)), np.zeros((m, N_ARM))),  # the rows: grad, h, scale, region, pose, product, G
             cfg.objective == "thesis", float(cfg.damping), np.zeros((N_ARM, N_ARM)), np.zeros(N_ARM),
-            np.zeros(N_ARM), int(controller.solver.max_iter), float(controller.solver.tolerance),
-            np.zeros(2, dtype=np.int64),
+            np.zeros(N_ARM), int(ctl.solver.max_iter), float(ctl.solver.tolerance), np.zeros(2, dtype=np.int64),
         )
-        self.n_rows = m
 
     def person(self) -> tuple[Any, ...] | None:
         """The tracker's state for the next ticks, or None where the Python tick must run
         (no trusted person, a region's joints missing, a replaced problem)."""
         ctl = self.controller
-        obstacle, fresh = ctl.person.obstacle, ctl.person.freshness()
+        obstacle, fresh, rows = ctl.person.obstacle, ctl.person.freshness(), ctl._tick_rows
         if ctl.frame_error is not None or obstacle is None or fresh is None or obstacle.has_velocities:
             return None
-        if obstacle.missing[ctl.active].any() or not ctl._default_problem(self._rows):
+        if rows is None or obstacle.missing[ctl.active].any() or not ctl._default_problem(rows):
             return None
         return (*fresh, *obstacle.kernel_arrays)
 
@@ -133,10 +153,11 @@ class CompiledTick:
         ``(ticks done, why)`` as it returns them (0 ticks and ``TICKS_PYTHON`` where the
         Python tick must run the next one)."""
         self.controller.observe(frame)
-        if self._static[0] != self._kin._address:  # a deep copy: its own data, not the original's
-            self._static = (self._kin._address, self._kin.qpos, self._kin.site_xpos, *self._static[3:])
+        settings = self._settings()
+        if settings != self._built:
+            self._static, self._built = self._build(), settings
         person = self.person()
-        if person is None:
+        if person is None or settings[2] != _BACKEND:  # another solver put in since: Python
             return 0, kernels.TICKS_PYTHON
         stats = self.stats
         stats[_LAST_TIME] = self.controller._last_tick_time
@@ -155,7 +176,7 @@ class CompiledTick:
         ctl._last_tick_time = float(stats[_LAST_TIME])
         report = ctl.report
         report.clear()
-        report.n_rows = self.n_rows
+        report.n_rows = int(stats[_N_ROWS])
         report.active_rows = int(stats[_ACTIVE])
         report.margin[:] = stats[_MARGIN:_MARGIN + 3]
         solved = bool(stats[_SOLVED])

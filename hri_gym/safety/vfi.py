@@ -168,6 +168,8 @@ class VFIController(GuardedController):
     def _query(self, obstacle: SkeletonObstacle) -> CriticalPoints:
         rows = self._tick_rows
         if rows is None or obstacle.has_velocities or not self._default_problem(rows):
+            if rows is not None:
+                rows.ready = False  # rows from an earlier query are not this state's
             return super()._query(obstacle)
         return rows.locate(obstacle, self.state.positions, self.active, self.report.margin)
 
