@@ -3,7 +3,8 @@
 Backends (``QPSolver(backend=...)``): ``"piqp"`` (interior point, one dense solver reused
 across ticks with ``update()``), ``"daqp"`` (dual active set, exact on small dense problems)
 and ``"goldfarb_idnani"`` (dual active set in compiled code, :mod:`hri_gym.safety.dense_qp`:
-no library call, and compiled code can call it). All report the same way:
+no library call, and compiled code can call it; the default,
+:data:`~hri_gym.constants.DEFAULT_BACKEND`). All report the same way:
 :attr:`QPSolution.status` is one of ``"solved"``, ``"infeasible"``, ``"max_iter"`` or
 ``"failed"``, the backend's own status in ``raw_status``.
 """
