@@ -209,3 +209,22 @@ def test_a_deep_copy_runs_on_its_own_data() -> None:
         obs, _, _, _, info = env.step(action)
         obs_twin, _, _, _, _ = twin.step(action)
         np.testing.assert_array_equal(obs, obs_twin)
+
+
+def test_an_error_in_the_compiled_tick_leaves_the_tick_to_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Whatever the compiled tick raises, env.step does not: the ticks it finished count, and
+    the Python tick runs the rest."""
+    from hri_gym.safety import compiled
+
+    env = _filtered()
+    policy = GoToTarget()
+    obs, info = env.reset(seed=0)
+    for _ in range(5):
+        obs, _, _, _, info = env.step(policy(obs, info))
+
+    def broken(*args: Any) -> tuple[int, int]:
+        raise ZeroDivisionError("inside the kernel")
+
+    monkeypatch.setattr(compiled, "_run", broken)
+    obs, _, _, _, info = env.step(policy(obs, info))
+    assert info["safety_filter"]["ticks"] == env.unwrapped.n_substeps

@@ -163,7 +163,10 @@ class CompiledTick:
         stats[_LAST_TIME] = self.controller._last_tick_time
         stats[_TICKS] = stats[_SOLVE_SUM] = stats[_SOLVE_MAX] = 0.0
         stats[_MARGIN_MIN:_MARGIN_MIN + 3] = np.nan
-        ticks, why = _run(n, *args, data.qpos, self._static, person, stats)  # type: ignore[call-arg]
+        try:
+            ticks, why = _run(n, *args, data.qpos, self._static, person, stats)  # type: ignore[call-arg]
+        except Exception:  # the control loop must not raise: the Python tick runs this tick, and stops
+            ticks, why = int(stats[_TICKS]), kernels.TICKS_PYTHON  # the ticks done before it
         if ticks:
             self._report()
             margin = stats[_MARGIN_MIN:_MARGIN_MIN + 3].copy()
