@@ -38,6 +38,17 @@ def _number(text: str) -> float | None:
         return None
 
 
+def _difference(va: str, vb: str) -> tuple[bool, float]:
+    """Whether two cells are both numbers, and how far apart they are: ``|a - b|`` (0 for two
+    NaN, inf for one), or for text 0 when equal and inf when not."""
+    na, nb = _number(va), _number(vb)
+    if na is None or nb is None:
+        return False, 0.0 if va == vb else math.inf
+    if math.isnan(na) or math.isnan(nb):
+        return True, 0.0 if math.isnan(na) and math.isnan(nb) else math.inf
+    return True, abs(na - nb)
+
+
 def compare(before: Path, after: Path) -> tuple[dict[str, tuple[float, int]], list[str], list[str], int]:
     """Per column: (largest absolute difference of numbers, rows whose text differs); the keys
     only before and only after; the number of matched rows."""
@@ -49,19 +60,9 @@ def compare(before: Path, after: Path) -> tuple[dict[str, tuple[float, int]], li
         for col in sorted(set(ra) | set(rb)):
             if col in TIMING_COLUMNS:
                 continue
-            va, vb = ra.get(col, ""), rb.get(col, "")
             diff, texts = columns.get(col, (0.0, 0))
-            na, nb = _number(va), _number(vb)
-            if na is not None and nb is not None:
-                if math.isnan(na) and math.isnan(nb):
-                    pass
-                elif math.isnan(na) or math.isnan(nb):
-                    diff = math.inf
-                else:
-                    diff = max(diff, abs(na - nb))
-            elif va != vb:
-                texts += 1
-            columns[col] = (diff, texts)
+            numbers, d = _difference(ra.get(col, ""), rb.get(col, ""))
+            columns[col] = (max(diff, d), texts) if numbers else (diff, texts + (d > 0))
     return columns, sorted(set(a) - set(b)), sorted(set(b) - set(a)), len(common)
 
 
@@ -75,13 +76,7 @@ def moved(before: Path, after: Path, tol: float) -> dict[str, list[str]]:
         for col in set(ra) | set(rb):
             if col in TIMING_COLUMNS:
                 continue
-            va, vb = ra.get(col, ""), rb.get(col, "")
-            na, nb = _number(va), _number(vb)
-            if na is not None and nb is not None:
-                differs = (math.isnan(na) != math.isnan(nb)) or abs(na - nb) > tol
-            else:
-                differs = va != vb
-            if differs:
+            if _difference(ra.get(col, ""), rb.get(col, ""))[1] > tol:
                 out.setdefault(ra.get("experiment", "?"), []).append(key)
                 break
     return out

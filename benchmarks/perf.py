@@ -359,7 +359,9 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
             "env_tick_filter_learned": time_env("learned", 2.0 * scale),
             "env_tick_filter_cv_python": time_env("constant", 2.0 * scale, compiled=False),
             "env_tick_filter_learned_python": time_env("learned", 2.0 * scale, compiled=False)}
-    r["compiled_tick"] = bool(make_scene("constant").unwrapped.compiled_tick is not None)
+    scene = make_scene("constant")
+    r["compiled_tick"] = scene.unwrapped.compiled_tick is not None  # the default tick the rows ran
+    scene.close()
     for key, run in runs.items():
         r[f"{key}_us"] = run.tick_us
         r[f"{key}_paired_mj_step_us"] = run.mj_step_us

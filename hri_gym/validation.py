@@ -47,6 +47,12 @@ def did_you_mean(name: str, options: Iterable[str], *, n: int = 1, cutoff: float
     return f" ({text})" if parens else f"; {text}"
 
 
+def all_finite(values: np.ndarray) -> bool:
+    """Every entry of a small float array is finite: ``np.isfinite(values).all()``, about three
+    times faster on the 7 values of a joint vector (the control tick checks several)."""
+    return all(map(math.isfinite, values.ravel().tolist()))
+
+
 def finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
     """``value`` as a float array of ``shape`` with only finite entries, or ``ValueError``."""
     arr = np.asarray(value, dtype=float)

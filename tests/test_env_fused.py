@@ -15,6 +15,7 @@ from hri_gym.envs import native
 from hri_gym.envs.static_target_v0 import StaticTargetEnv
 from hri_gym.humans.source import ArrayHuman
 from tests.people import walking_person
+from tests.plain_ticks import count_plain_ticks
 
 pytestmark = pytest.mark.skipif(not native.available(), reason="the fused tick is not available here")
 
@@ -28,15 +29,7 @@ def _walk_into_robot() -> ArrayHuman:
 def _rollout(env: Any, fused: bool, steps: int, seed: int = 3) -> dict[str, Any]:
     base = env.unwrapped
     base.fused_ticks = fused
-    python_ticks = 0
-    plain = base._control_tick
-
-    def counted(motion: np.ndarray) -> bool:
-        nonlocal python_ticks
-        python_ticks += 1
-        return plain(motion)
-
-    base._control_tick = counted
+    python_ticks = count_plain_ticks(env)
     obs, info = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     observations, contacts, collisions = [obs], [], []
@@ -50,7 +43,7 @@ def _rollout(env: Any, fused: bool, steps: int, seed: int = 3) -> dict[str, Any]
     return {
         "obs": np.array(observations), "contacts": contacts, "collisions": collisions,
         "state": np.concatenate((d.qpos, d.qvel, d.ctrl, d.mocap_pos.ravel(), d.mocap_quat.ravel())),
-        "sizes": base.model.geom_size.copy(), "python_ticks": python_ticks, "ticks": steps * base.n_substeps,
+        "sizes": base.model.geom_size.copy(), "python_ticks": python_ticks(), "ticks": steps * base.n_substeps,
     }
 
 

@@ -17,6 +17,7 @@ from hri_gym.humans.prediction import ConstantVelocityPredictor
 from hri_gym.policies import GoToTarget
 from hri_gym.safety import SafetyFilter, reasons
 from hri_gym.safety.compiled import unsupported
+from tests.plain_ticks import count_plain_ticks
 
 pytestmark = pytest.mark.skipif(
     unsupported(SafetyFilter(gym.make("hri_gym/StaticTarget-v0")).filter) != "",
@@ -26,8 +27,8 @@ pytestmark = pytest.mark.skipif(
 
 def _filtered(human: str = "approach_stay_leave", env_options: dict[str, Any] | None = None, **options: Any) -> Any:
     env = gym.make("hri_gym/StaticTarget-v0", human=human, **(env_options or {}))
-    options = {"predictor": ConstantVelocityPredictor(sigma_rate=0.1), "k_sigma": 0.2} | options
-    return SafetyFilter(env, compiled_tick=True, **options)
+    options = {"predictor": ConstantVelocityPredictor(sigma_rate=0.1), "k_sigma": 0.2, "compiled_tick": True} | options
+    return SafetyFilter(env, **options)
 
 
 def _tick_pairs(env: Any, steps: int, seed: int = 0) -> dict[str, Any]:
@@ -108,26 +109,24 @@ def test_a_solver_put_in_after_construction_is_respected() -> None:
 
     env = _filtered()
     base = env.unwrapped
+    python_ticks = count_plain_ticks(env)
     policy = GoToTarget()
     obs, info = env.reset(seed=0)
     env.filter.solver = QPSolver("daqp")
-    ran = 0
     for _ in range(30):
-        before = base.compiled_tick.stats.copy()
         obs, _, _, _, info = env.step(policy(obs, info))
-        ran += int(base.compiled_tick.stats[1] > 0 and not np.array_equal(before, base.compiled_tick.stats))
-    assert ran == 0
+    assert python_ticks() == 30 * base.n_substeps
     env.filter.solver = QPSolver("goldfarb_idnani", max_iter=7)
     env.step(policy(obs, info))
-    assert base.compiled_tick._static[-3] == 7
+    assert python_ticks() < 31 * base.n_substeps
+    assert base.compiled_tick._static[-3] == 7  # _filter_tick's iteration limit
 
 
 def test_a_compiled_step_reports_like_a_python_step() -> None:
     """One step of 20 ticks near the person: the same info, counts and margins (to rounding)."""
     runs = []
     for compiled in (True, False):
-        env = _filtered()
-        env.unwrapped.compiled_tick = env.unwrapped.compiled_tick if compiled else None
+        env = _filtered(compiled_tick=compiled)
         policy = GoToTarget()
         obs, info = env.reset(seed=0)
         for _ in range(121):  # the person close, the nominal unsafe: the filter solves
@@ -137,23 +136,14 @@ def test_a_compiled_step_reports_like_a_python_step() -> None:
     np.testing.assert_allclose(obs_a, obs_b, atol=1e-8)
     for key in ("status", "reason", "n_rows", "active_rows", "ticks", "stopped_ticks", "relaxed_ticks", "reasons"):
         assert a[key] == b[key], key
-    for key in ("margin",):
-        np.testing.assert_allclose(list(a[key].values()), list(b[key].values()), atol=1e-8)
+    np.testing.assert_allclose(list(a["margin"].values()), list(b["margin"].values()), atol=1e-8)
     assert a["solve_time_max"] > 0 and b["solve_time_max"] > 0  # solved ticks in the step
 
 
 def test_the_env_runs_most_ticks_compiled_and_counts_them() -> None:
     env = _filtered()
     base = env.unwrapped
-    python_ticks = 0
-    plain = base._control_tick
-
-    def counted(motion: np.ndarray) -> bool:
-        nonlocal python_ticks
-        python_ticks += 1
-        return plain(motion)
-
-    base._control_tick = counted
+    python_ticks = count_plain_ticks(env)
     policy = GoToTarget()
     obs, info = env.reset(seed=0)
     ticks = 0
@@ -161,7 +151,7 @@ def test_the_env_runs_most_ticks_compiled_and_counts_them() -> None:
         obs, _, _, _, info = env.step(policy(obs, info))
         ticks += info["safety_filter"]["ticks"]
     assert ticks == 150 * base.n_substeps
-    assert python_ticks < 0.1 * ticks  # new camera frames are taken in, then run compiled
+    assert python_ticks() < 0.1 * ticks  # new camera frames are taken in, then run compiled
 
 
 def test_a_frame_that_fails_stops_the_next_tick() -> None:
@@ -191,7 +181,6 @@ def test_unsupported_settings_are_refused_with_the_reason() -> None:
         SafetyFilter(gym.make("hri_gym/StaticTarget-v0"), use_zeta=True, compiled_tick=True)
     with pytest.raises(ValueError, match="timeout"):
         SafetyFilter(gym.make("hri_gym/StaticTarget-v0"), solve_timeout=0.01, compiled_tick=True)
-    assert kernels.TICKS_PYTHON != kernels.TICKS_DONE
 
 
 def test_a_deep_copy_runs_on_its_own_data() -> None:

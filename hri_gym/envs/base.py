@@ -24,7 +24,7 @@ from hri_gym.metrics import SafetyMetrics
 from hri_gym.robot.control import CartesianResolver, solve_ik
 from hri_gym.robot.model import RobotLimits, RobotModel
 from hri_gym.safety.tick import ControlTick, TickController
-from hri_gym.validation import check_d_safe, finite_vector
+from hri_gym.validation import all_finite, check_d_safe, finite_vector
 
 ACTION_MODES = ("ee_velocity", "joint_velocity")
 CAMERAS = ("overview", "side", "top")
@@ -372,8 +372,7 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         tick.v_nominal = v_nom
         tick.qd_previous = self._qd_cmd
         qd = np.asarray(self.tick_controller(tick), dtype=float)
-        # all(map(math.isfinite, ...)) is about 3x faster than np.isfinite(...).all() on (7,).
-        if qd.shape != (N_ARM,) or not all(map(math.isfinite, qd.tolist())):
+        if qd.shape != (N_ARM,) or not all_finite(qd):
             raise ValueError(
                 f"the tick controller returned {qd!r}; it must return 7 finite joint velocities (rad/s)"
             )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.resources import files
@@ -14,6 +13,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
+
+from hri_gym.validation import all_finite
 
 PANDA_XML: Path = Path(str(files("hri_gym.robot").joinpath("panda.xml")))
 """Path of the Panda MJCF shipped inside the package (robot only: no floor, lights or cameras)."""
@@ -220,8 +221,7 @@ class RobotModel:
         return arr
 
     def _check_finite(self, arr: np.ndarray, what: str) -> None:
-        # all(map(math.isfinite, ...)) is about 3x faster than np.isfinite(...).all() on (7,)
-        if not all(map(math.isfinite, arr.tolist())):
+        if not all_finite(arr):
             raise ValueError(f"{what} must be finite, got {arr}")
 
     def _validated(self, q: npt.ArrayLike, what: str = "q") -> np.ndarray:

@@ -25,7 +25,12 @@ from hri_gym.geometry import CriticalPoints, SkeletonObstacle
 from hri_gym.geometry.kernels import FLOAT_FIELDS, INT_FIELDS, critical_into, region_margin
 from hri_gym.geometry.obstacle import critical_points
 from hri_gym.humans.skeleton import REGIONS
-from hri_gym.safety.constraints import FloorConstraint, HumanDistanceConstraint, human_rows_kernel
+from hri_gym.safety.constraints import (
+    FloorConstraint,
+    HumanDistanceConstraint,
+    human_rows_kernel,
+    jacobian_product,
+)
 from hri_gym.safety.qp import _n_active, _violation
 
 if TYPE_CHECKING:
@@ -56,7 +61,7 @@ def default_rows(
         critical.velocity, critical.pose, human.active_regions, human.eta_d, human.one_jacobian, human.use_zeta,
         human.MIN_SCALE_DISTANCE, state.positions, floor.height, floor.eta, grad, h, scale, region, pose,
     )
-    product = np.matmul(grad.reshape(n_e, k // n_e, 3), jac).reshape(k, n_j)
+    product = jacobian_product(grad, jac)
     g = np.empty((m, n_j))
     _finish_pass(product, jac, lower, upper, cap, g, h)
     return g, h, scale, pose, region
@@ -151,7 +156,7 @@ class TickRows:
         and the joint box; the nominal's largest violation (as :meth:`FilterProblem.violation`)
         and its rows at their bound (as :meth:`FilterProblem.n_active`)."""
         n_e, k = self.n_entities, self.k
-        product = np.matmul(self.grad.reshape(n_e, k // n_e, 3), jac).reshape(k, jac.shape[-1])
+        product = jacobian_product(self.grad, jac)
         self.g = np.empty((k + n_e, jac.shape[-1]))
         violation, active = _finished_rows(product, jac, lower, upper, cap, self.g, self.h, nominal)
         return float(violation), int(active)

@@ -176,7 +176,7 @@ class HumanDistanceConstraint:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``G``, ``h``, region, scale and pose of every row in one compiled pass
         (:meth:`compute_rows_reference` is the numpy version)."""
-        n_e, n_j = entity_jacobians.shape[0], entity_jacobians.shape[-1]
+        n_e = entity_jacobians.shape[0]
         k = self.n_rows(n_e)
         grad, h, scale = np.empty((k, 3)), np.empty(k), np.empty(k)
         region, pose = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
@@ -186,7 +186,7 @@ class HumanDistanceConstraint:
             self.MIN_SCALE_DISTANCE, grad, h, scale, region, pose,
         )
         # The Jacobian product in numpy, as the reference does: the same rounding, to the bit.
-        g = -np.matmul(grad.reshape(n_e, k // n_e, 3), entity_jacobians).reshape(-1, n_j)
+        g = -jacobian_product(grad, entity_jacobians)
         return g, h, region, scale, pose
 
     def compute_rows_reference(
@@ -248,6 +248,14 @@ class HumanDistanceConstraint:
         if self._region_rows is None or self._region_rows.shape[0] != n_entities * self.active_regions.size:
             self._region_rows = np.tile(self.active_regions, n_entities)
         return self._region_rows
+
+
+def jacobian_product(grad: np.ndarray, jac: np.ndarray) -> np.ndarray:
+    """``(k, 7)``: each row's gradient ``grad`` ``(k, 3)`` (rows grouped by entity, in entity
+    order) times its entity's translation Jacobian ``jac`` ``(E, 3, 7)``. numpy's product, as
+    the reference computes it: the same rounding, to the bit."""
+    n_e, k = jac.shape[0], grad.shape[0]
+    return np.matmul(grad.reshape(n_e, k // n_e, 3), jac).reshape(k, jac.shape[-1])
 
 
 @numba.njit(cache=True, nogil=True)

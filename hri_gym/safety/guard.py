@@ -46,7 +46,7 @@ from hri_gym.safety.reasons import (
     ROBOT_STATE_NOT_FINITE,
 )
 from hri_gym.safety.tick import ControlTick, TickReport
-from hri_gym.validation import check_d_safe, check_entities
+from hri_gym.validation import all_finite, check_d_safe, check_entities
 
 #: How far past a range limit (rad) a joint may be before the robot is stopped; within it the
 #: range bounds pull the joint back. The simulator's limits are soft and its velocity servos
@@ -356,5 +356,4 @@ def _guard_kernel(  # pragma: no cover - compiled; held to bounds() and _check()
 def _previous(tick: ControlTick) -> np.ndarray:
     """The previous command, or rest when it is not finite (the bounds stay usable)."""
     prev = np.asarray(tick.qd_previous, dtype=float)
-    # all(map(math.isfinite, ...)) is about 3x faster than np.isfinite(...).all() on (7,).
-    return prev if prev.shape == (N_ARM,) and all(map(math.isfinite, prev.tolist())) else np.zeros(N_ARM)
+    return prev if prev.shape == (N_ARM,) and all_finite(prev) else np.zeros(N_ARM)
