@@ -3,6 +3,8 @@ them to (bitwise) beside them."""
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -117,6 +119,24 @@ def _critical_kernel(  # pragma: no cover - compiled; its results are tested thr
                 out_pose[e, r] = -1
                 out_dir[e, r, 0] = out_dir[e, r, 1] = out_dir[e, r, 2] = np.nan
                 out_margin[e, r] = np.nan
+
+
+@numba.njit(cache=True, nogil=True)
+def _valid_joints(pos, mask, joint_ds, ok):  # pragma: no cover - compiled; held to numpy by the tests
+    """Into ``(P, 9)`` ``ok``: the joints of ``(P, 9, 3)`` ``pos`` that are finite and valid in
+    ``mask`` (``(P, 9)``, or ``(1, 9)`` for every pose). Returns ``(every joint ok, the ``(P, 9)``
+    ``joint_ds`` finite at every ok joint)``."""
+    every, ds_finite = True, True
+    for p in range(pos.shape[0]):
+        row = 0 if mask.shape[0] == 1 else p
+        for j in range(pos.shape[1]):
+            good = (mask[row, j] and math.isfinite(pos[p, j, 0]) and math.isfinite(pos[p, j, 1])
+                    and math.isfinite(pos[p, j, 2]))
+            ok[p, j] = good
+            every = every and good
+            if good and not math.isfinite(joint_ds[p, j]):
+                ds_finite = False
+    return every, ds_finite
 
 
 @numba.njit(cache=True, nogil=True)

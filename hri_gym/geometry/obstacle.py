@@ -4,6 +4,7 @@ same computation."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,7 @@ from hri_gym.geometry.kernels import (
     _pose_distance_kernel,
     _slots_kernel,
     _triangle_kernel,
+    _valid_joints,
     critical_into,
 )
 from hri_gym.geometry.primitives import (
@@ -29,8 +31,18 @@ from hri_gym.geometry.primitives import (
     _TRI_TOL,
 )
 from hri_gym.humans.skeleton import N_JOINTS, REGIONS, TORSO_TRIANGLE
+from hri_gym.validation import all_finite
 
 _REGION_ROW = np.arange(len(REGIONS))[None, :]
+_ALL_VALID = np.ones((1, N_JOINTS), dtype=np.bool_)  # no mask given: every joint (broadcast over poses)
+
+
+@functools.cache
+def _slot_poses(n_poses: int, width: int) -> np.ndarray:
+    """The read-only pose index of each of ``n_poses * width`` slots (``width`` per pose)."""
+    pose = np.repeat(np.arange(n_poses), width)
+    pose.setflags(write=False)
+    return pose
 
 _ZERO_VELOCITY: dict[tuple[int, int], np.ndarray] = {}
 
@@ -119,35 +131,32 @@ class SkeletonObstacle:
         if pos.ndim != 3 or pos.shape[1:] != (N_JOINTS, 3):
             raise ValueError(f"poses must have shape (P, 9, 3) or (9, 3); got {pos.shape}")
         n = pos.shape[0]
-        ok = np.isfinite(pos).all(axis=-1)
-        if valid is not None:
-            ok &= np.broadcast_to(np.asarray(valid, dtype=bool), ok.shape)
         region_ds = np.zeros(len(REGIONS)) if d_safe_region is None else np.asarray(d_safe_region, float)
-        joint_ds = (
-            np.zeros((n, N_JOINTS))
-            if d_safe_joint is None
-            else np.broadcast_to(np.asarray(d_safe_joint, dtype=float), (n, N_JOINTS))
-        )
-        if region_ds.shape != (len(REGIONS),) or not np.isfinite(region_ds).all():
+        joint_ds = np.zeros((n, N_JOINTS)) if d_safe_joint is None else np.asarray(d_safe_joint, dtype=float)
+        if joint_ds.shape != (n, N_JOINTS):  # broadcast_to costs more than the rest on the common shape
+            joint_ds = np.broadcast_to(joint_ds, (n, N_JOINTS))
+        if region_ds.shape != (len(REGIONS),) or not all_finite(region_ds):
             raise ValueError(f"d_safe_region must be 3 finite distances (m); got {region_ds!r}")
-        if not np.isfinite(joint_ds[ok]).all():
+        ok = np.empty((n, N_JOINTS), dtype=np.bool_)
+        mask = _ALL_VALID if valid is None else np.broadcast_to(np.asarray(valid, dtype=bool), ok.shape)
+        all_ok, ds_finite = _valid_joints(pos, mask, joint_ds, ok)
+        if not ds_finite:
             raise ValueError("d_safe_joint must be finite where the joints are valid")
         self.n_poses = n
-        all_ok = bool(ok.all())
         clean = pos if all_ok else np.where(ok[..., None], pos, 0.0)  # keeps NaN out of the kernel
         n_r, width = _SLOT_A.shape
         # Slots of a region from all poses side by side: (R, P * W), in one compiled pass
-        # (_slots_reference is the numpy version).
-        self._a, self._u = np.empty((n_r, n * width, 3)), np.empty((n_r, n * width, 3))
-        self._inv_uu, self._ds_a, self._ds_slope = (np.empty((n_r, n * width)) for _ in range(3))
+        # (_slots_reference is the numpy version); same-shaped outputs share an allocation.
+        self._a, self._u = np.empty((2, n_r, n * width, 3))
+        self._inv_uu, self._ds_a, self._ds_slope = np.empty((3, n_r, n * width))
         self._zero_len = np.empty((n_r, n * width), dtype=np.bool_)
         self.missing = np.empty(n_r, dtype=np.bool_)
         _slots_kernel(
-            np.ascontiguousarray(clean), np.ascontiguousarray(ok), region_ds, np.ascontiguousarray(joint_ds),
+            np.ascontiguousarray(clean), ok, region_ds, np.ascontiguousarray(joint_ds),
             _SLOT_A, _SLOT_B, _SLOT_C, _SLOT_USED, self._a, self._u, self._inv_uu, self._zero_len,
             self._ds_a, self._ds_slope, self.missing,
         )
-        self._pose = np.repeat(np.arange(n), width)
+        self._pose = _slot_poses(n, width)
         self.missing.setflags(write=False)
         if velocities is None:
             self._v_a = self._v_b = None

@@ -142,7 +142,7 @@ class CompiledTick:
         obstacle, fresh, rows = ctl.person.obstacle, ctl.person.freshness(), ctl._tick_rows
         if ctl.frame_error is not None or obstacle is None or fresh is None or obstacle.has_velocities:
             return None
-        if rows is None or obstacle.missing[ctl.active].any() or not ctl._default_problem(rows):
+        if rows is None or not ctl._default_problem(rows) or ctl.guarded_region_missing(obstacle):
             return None
         return (*fresh, *obstacle.kernel_arrays)
 

@@ -52,7 +52,9 @@ class FrameGate:
             lost = [JOINT_NAMES[j] for j in np.flatnonzero(~frame.valid)]
             return f"{HUMAN_JOINTS_MISSING}: {', '.join(lost)}"
         if self.accepted is not None:
-            jump = float(np.linalg.norm(frame.positions - self.accepted.positions, axis=1).mean())
+            # Plain floats, as in plausibility: on (9, 3) arrays numpy's calls cost more.
+            here, there = frame.positions.tolist(), self.accepted.positions.tolist()
+            jump = sum(map(math.dist, here, there)) / len(here)
             if jump > self.max_jump:
                 self._rejected += 1
                 if self._rejected <= self.max_rejected_frames:

@@ -270,10 +270,15 @@ class GuardedController(ABC):
         obstacle = self.person.obstacle
         if reason or obstacle is None:
             return reason or NO_HUMAN_DATA
-        if obstacle.missing[self.active].any():
+        if self.guarded_region_missing(obstacle):
             return HUMAN_JOINTS_MISSING
         self._locate(obstacle)
         return ""
+
+    def guarded_region_missing(self, obstacle: SkeletonObstacle) -> bool:
+        """A region the filter guards has no primitive left in ``obstacle`` (its joints lost):
+        ``obstacle.missing[self.active].any()``, in plain Python (cheaper on 3 values)."""
+        return any(m and a for m, a in zip(obstacle.missing.tolist(), self.active.tolist(), strict=True))
 
     def _locate(self, obstacle: SkeletonObstacle) -> None:
         """The entities' kinematics at ``state.q`` and the person's closest places to them."""

@@ -9,6 +9,7 @@ import numpy.typing as npt
 
 from hri_gym.geometry import SkeletonObstacle
 from hri_gym.humans.prediction import PoseHistory, Predictor
+from hri_gym.humans.prediction.kernels import finite
 from hri_gym.humans.skeleton import HumanPose
 from hri_gym.safety.frames import FrameGate
 from hri_gym.safety.reasons import HUMAN_STALE, NO_HUMAN_DATA, PREDICTION_STALE, PREDICTOR_FAILED
@@ -109,7 +110,7 @@ class PersonTracker:
             try:
                 prediction = self.predictor.predict(self.history.array, self.history.mask, made_at=frame.time)
                 mean, sigma = prediction.mean, prediction.point_sigma
-                if not (np.isfinite(mean).all() and np.isfinite(sigma).all()):
+                if not (finite(np.asarray(mean, dtype=float)) and finite(np.asarray(sigma, dtype=float))):
                     raise ValueError("the prediction is not finite")
             except Exception as err:  # any failure of the predictor must stop, not crash
                 self._problem = f"{PREDICTOR_FAILED}: {err}"

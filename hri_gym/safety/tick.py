@@ -106,7 +106,7 @@ class TickReport:
             "reason": self.reason,
             "n_rows": self.n_rows,
             "active_rows": self.active_rows,
-            "margin": {reg: float(self.margin[i]) for i, reg in enumerate(REGIONS)},
+            "margin": dict(zip(REGIONS, self.margin.tolist(), strict=True)),
             "solve_time": self.solve_time,
             "slack": dict(self.slack),
             "conflict": dict(self.conflict),

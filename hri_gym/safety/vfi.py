@@ -177,8 +177,10 @@ class VFIController(GuardedController):
         """The tick's problem is the default constraints' as :meth:`build_problem` makes it
         (no other constraint list, no replaced ``build_problem``): the rows can be assembled
         with the query."""
+        constraints = self.constraints  # the same objects (comparing constraints costs more)
         return (
-            self.constraints == [rows.human, rows.floor] and "build_problem" not in self.__dict__
+            len(constraints) == 2 and constraints[0] is rows.human and constraints[1] is rows.floor
+            and "build_problem" not in self.__dict__
             and type(self).build_problem is VFIController.build_problem
         )
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Mapping
 from typing import Any
@@ -84,7 +85,9 @@ class ActionFilterWrapper(gym.Wrapper):
             "relaxed_ticks": self._relaxed,
             "slack_max": self._slack_max,
             "reasons": sorted(self._reasons),
-            "margin": {r: float(m) if np.isfinite(m) else float("nan") for r, m in zip(REGIONS, self._margin, strict=True)},
+            "margin": {
+                r: m if math.isfinite(m) else math.nan for r, m in zip(REGIONS, self._margin.tolist(), strict=True)
+            },
             "solve_time_mean": self._solve_total / max(self._ticks, 1),
             "solve_time_max": self._solve_max,
         }

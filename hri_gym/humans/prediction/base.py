@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hri_gym.constants import SKELETON_RATE_HZ
+from hri_gym.humans.prediction import kernels
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask
 from hri_gym.validation import positive
 
@@ -97,12 +98,12 @@ class Prediction:
             raise ValueError(
                 f"Prediction.sigma must have the shape of mean {mean.shape}; got {sigma.shape}"
             )
-        if not np.isfinite(mean).all():
+        if not kernels.finite(mean):
             k, j = np.argwhere(~np.isfinite(mean).all(axis=-1))[0]
             raise ValueError(
                 f"Prediction.mean must be finite; frame {k}, joint {JOINT_NAMES[j]!r} is not"
             )
-        if not np.isfinite(sigma).all() or (sigma < 0).any():
+        if not kernels.finite(sigma, nonnegative=True):
             raise ValueError("Prediction.sigma must be finite and >= 0 (metres)")
         made_at = float(self.made_at)
         if not math.isfinite(made_at):
@@ -225,21 +226,22 @@ def prepare_history(
             f"first, joints in the order {JOINT_NAMES}); got {arr.shape}"
         )
     valid = check_mask(mask, (length, N_JOINTS), "history mask")
-    bad = valid & ~np.isfinite(arr).all(axis=-1)
-    if bad.any():
+    # The checks in one compiled pass (kernels.history_status); the messages in numpy.
+    status = kernels.history_status(arr, valid)
+    if status == kernels.HISTORY_BAD_ENTRY:
+        bad = valid & ~np.isfinite(arr).all(axis=-1)
         k, j = np.argwhere(bad)[0]
         raise ValueError(
             f"history has a NaN or infinite position marked valid ({int(bad.sum())} entries, the "
             f"first at frame {k}, joint {JOINT_NAMES[j]!r}); mark missing joints False in the mask"
         )
-    seen = valid.any(axis=0)
-    if not seen.all():
-        names = ", ".join(repr(JOINT_NAMES[j]) for j in np.flatnonzero(~seen))
+    if status == kernels.HISTORY_UNSEEN_JOINT:
+        names = ", ".join(repr(JOINT_NAMES[j]) for j in np.flatnonzero(~valid.any(axis=0)))
         raise ValueError(
             f"joint(s) {names} never valid in the {length}-frame history window; a forecast needs "
             "at least one observation of every joint"
         )
-    if valid.all():
+    if status == kernels.HISTORY_COMPLETE:
         return PreparedHistory(arr.copy(), valid, np.full(N_JOINTS, length - 1))
     frames = np.arange(length)[:, None]
     # Index of the last observation at or before each frame (-1 before the first one) ...

@@ -27,6 +27,7 @@ from hri_gym.humans.prediction.base import (
     _check_rate,
     prepare_history,
 )
+from hri_gym.humans.prediction import kernels
 from hri_gym.humans.skeleton import N_JOINTS
 
 __all__ = ["ConstantVelocityPredictor", "ZeroVelocityPredictor"]
@@ -61,10 +62,18 @@ class _Baseline:
         self._ahead = np.arange(1, self.horizon + 1, dtype=float)
 
     def _sigma(self, prepared: PreparedHistory) -> np.ndarray:
-        """``(H, 9, 3)``: ``sigma_rate`` times the seconds since each joint's last observation."""
+        """``(H, 9, 3)``: ``sigma_rate`` times the seconds since each joint's last observation
+        (compiled: :meth:`_sigma_reference` is the numpy version)."""
+        sigma = np.zeros((self.horizon, N_JOINTS, 3))
+        if self.sigma_rate != 0.0:
+            stale = (self.history_length - 1) - prepared.last_valid  # (9,) frames since observed
+            kernels.growing_sigma(self.sigma_rate, self.rate_hz, self._ahead, stale, sigma)
+        return sigma
+
+    def _sigma_reference(self, prepared: PreparedHistory) -> np.ndarray:
         if self.sigma_rate == 0.0:
             return np.zeros((self.horizon, N_JOINTS, 3))
-        stale = (self.history_length - 1) - prepared.last_valid  # (9,) frames since observed
+        stale = (self.history_length - 1) - prepared.last_valid
         seconds = (self._ahead[:, None] + stale[None, :]) / self.rate_hz  # (H, 9)
         return np.repeat((self.sigma_rate * seconds)[:, :, None], 3, axis=2)
 
@@ -153,14 +162,22 @@ class ConstantVelocityPredictor(_Baseline):
         # Fitted position at the last window frame: mean + v * (last - mean time).
         self._w_end = 1.0 / self.window + self._w_vel * tc[-1]
 
-    def _fit(self, prepared: PreparedHistory) -> tuple[np.ndarray, np.ndarray]:
-        """``(9, 3)`` fitted position at each joint's last observation, ``(9, 3)`` m/frame velocity."""
+    def _fit(self, prepared: PreparedHistory, compiled: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """``(9, 3)`` fitted position at each joint's last observation, ``(9, 3)`` m/frame
+        velocity (``compiled`` False: the gap-free window's sums in numpy)."""
         pos, valid, w = prepared.positions, prepared.mask, self.window
         recent = pos[-w:]
         # Joints observed in each of the last `window` frames: fixed least-squares weights.
-        anchor = np.einsum("k,kjc->jc", self._w_end, recent)
-        vel = np.einsum("k,kjc->jc", self._w_vel, recent)
-        for j in np.flatnonzero(~valid[-w:].all(axis=0)):
+        if compiled:
+            anchor, vel = np.empty((N_JOINTS, 3)), np.empty((N_JOINTS, 3))
+            kernels.line_fit(recent, self._w_end, self._w_vel, anchor, vel)
+        else:
+            anchor = np.einsum("k,kjc->jc", self._w_end, recent)
+            vel = np.einsum("k,kjc->jc", self._w_vel, recent)
+        window_valid = valid[-w:]
+        if window_valid.all():
+            return anchor, vel
+        for j in np.flatnonzero(~window_valid.all(axis=0)):
             frames = np.flatnonzero(valid[:, j])[-w:]
             p = pos[frames, j]
             if len(frames) < 2:
@@ -185,6 +202,18 @@ class ConstantVelocityPredictor(_Baseline):
         t = _check_made_at(made_at)
         prepared = prepare_history(history, mask, self.history_length)
         anchor, vel = self._fit(prepared)
+        stale = (self.history_length - 1) - prepared.last_valid  # (9,) frames since observed
+        mean = np.empty((self.horizon, N_JOINTS, 3))
+        kernels.extrapolate(anchor, vel, self.max_speed / self.rate_hz, self._ahead, stale, mean)
+        return Prediction(mean, self._sigma(prepared), self.rate_hz, t)
+
+    def predict_reference(
+        self, history: npt.ArrayLike, mask: npt.ArrayLike | None = None, *, made_at: float = 0.0
+    ) -> Prediction:
+        """:meth:`predict` in numpy."""
+        t = _check_made_at(made_at)
+        prepared = prepare_history(history, mask, self.history_length)
+        anchor, vel = self._fit(prepared, compiled=False)
         max_step = self.max_speed / self.rate_hz  # m/frame
         speed = np.linalg.norm(vel, axis=-1)
         fast = speed > max_step
@@ -194,4 +223,4 @@ class ConstantVelocityPredictor(_Baseline):
         stale = (self.history_length - 1) - prepared.last_valid  # (9,)
         steps = self._ahead[:, None] + stale[None, :]  # (H, 9)
         mean = anchor[None] + steps[:, :, None] * vel[None]
-        return Prediction(mean, self._sigma(prepared), self.rate_hz, t)
+        return Prediction(mean, self._sigma_reference(prepared), self.rate_hz, t)
