@@ -56,3 +56,37 @@ def test_triangle_kernel_matches_reference() -> None:
             got, expected = obstacle.query(points), reference.query(points)
             np.testing.assert_array_equal(got.distance, expected.distance)
             np.testing.assert_array_equal(got.case, expected.case)
+
+
+def test_valid_joints_kernel_matches_numpy() -> None:
+    """The constructor's joint checks (one compiled pass) are numpy's: finite and masked joints,
+    every mask shape it takes, and the per-joint safe distance checked only where valid."""
+    from hri_gym.geometry.kernels import _valid_joints
+
+    rng = np.random.default_rng(3)
+    for n in (1, 4, 51):
+        pos, ok, _, joint_ds = _inputs(rng, n)
+        pos[rng.random((n, 9)) < 0.05] = np.nan
+        joint_ds[rng.random((n, 9)) < 0.05] = np.inf
+        for mask in (ok, np.ones((1, 9), bool), ok[:1]):
+            out = np.empty((n, 9), bool)
+            every, ds_finite = _valid_joints(pos, mask, joint_ds, out)
+            expected = np.isfinite(pos).all(axis=-1) & np.broadcast_to(mask, (n, 9))
+            np.testing.assert_array_equal(out, expected)
+            assert every == expected.all()
+            assert ds_finite == np.isfinite(joint_ds[expected]).all()
+
+
+def test_obstacle_rejects_a_non_finite_safe_distance_at_a_valid_joint_only() -> None:
+    pos = np.random.default_rng(4).normal(0.0, 0.4, (2, 9, 3))
+    joint_ds = np.zeros((2, 9))
+    joint_ds[1, 3] = np.nan
+    valid = np.ones((2, 9), bool)
+    try:
+        SkeletonObstacle(pos, valid, None, joint_ds)
+    except ValueError as err:
+        assert "d_safe_joint" in str(err)
+    else:
+        raise AssertionError("a NaN safe distance at a valid joint must be refused")
+    valid[1, 3] = False
+    assert SkeletonObstacle(pos, valid, None, joint_ds).missing.shape == (3,)

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.humans.prediction import kernels
 from hri_gym.humans.prediction.base import (
     DEFAULT_HISTORY_LENGTH,
     DEFAULT_HORIZON,
@@ -27,7 +28,6 @@ from hri_gym.humans.prediction.base import (
     _check_rate,
     prepare_history,
 )
-from hri_gym.humans.prediction import kernels
 from hri_gym.humans.skeleton import N_JOINTS
 
 __all__ = ["ConstantVelocityPredictor", "ZeroVelocityPredictor"]

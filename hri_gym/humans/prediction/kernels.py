@@ -105,3 +105,116 @@ def finite(values: np.ndarray, nonnegative: bool = False) -> bool:
         ok = bool(np.isfinite(values).all())
         return ok and not (nonnegative and bool((values < 0).any()))
     return bool(finite_nonnegative(values, nonnegative))
+
+
+# -- the motion MLP's window and decoding (MotionMLPPredictor.forecast_batch) -----------------
+
+
+@numba.njit(cache=True, nogil=True)
+def heading(positions, valid, left, right, frames, min_width, yaw, ok):  # pragma: no cover - compiled; representation.estimate_heading
+    """:func:`~hri_gym.humans.prediction.representation.estimate_heading` of ``(B, T, 9, 3)``
+    windows into ``(B,)`` ``yaw`` (rad) and ``ok``: the mean shoulder line (``left`` minus
+    ``right`` shoulder, horizontal) of the last ``frames`` frames that observe both, summed in
+    frame order as numpy sums it."""
+    for b in range(valid.shape[0]):
+        n, sx, sy = 0, 0.0, 0.0
+        first = valid.shape[1]
+        for t in range(valid.shape[1] - 1, -1, -1):  # the frames used, from the end
+            if n == frames:
+                break
+            if valid[b, t, left] and valid[b, t, right]:
+                n += 1
+                first = t
+        for t in range(first, valid.shape[1]):
+            if valid[b, t, left] and valid[b, t, right]:
+                sx += positions[b, t, left, 0] - positions[b, t, right, 0]
+                sy += positions[b, t, left, 1] - positions[b, t, right, 1]
+        if n == 0:
+            yaw[b], ok[b] = 0.0, False
+            continue
+        mx, my = sx / n, sy / n
+        ok[b] = math.sqrt(mx * mx + my * my) >= min_width
+        yaw[b] = math.atan2(-mx, my) if ok[b] else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def window_checks(positions, valid, max_stale, stale, ok):  # pragma: no cover - compiled; forecast_batch's numpy
+    """Into ``(B, 9)`` ``stale`` each joint's frames since its last observation (the window
+    length if never) and into ``(B,)`` ``ok`` (in place) False where a joint is staler than
+    ``max_stale`` frames or a position is not finite."""
+    n_frames = valid.shape[1]
+    for b in range(valid.shape[0]):
+        worst = 0
+        for j in range(valid.shape[2]):
+            s = n_frames
+            for t in range(n_frames - 1, -1, -1):
+                if valid[b, t, j]:
+                    s = n_frames - 1 - t
+                    break
+            stale[b, j] = s
+            worst = max(worst, s)
+        good = worst <= max_stale
+        for t in range(n_frames):
+            for j in range(positions.shape[2]):
+                for c in range(3):
+                    good = good and math.isfinite(positions[b, t, j, c])
+        ok[b] = ok[b] and good
+
+
+@numba.njit(cache=True, nogil=True)
+def body_window(positions, torso, cos_back, sin_back, disp, last, velocity):  # pragma: no cover - compiled; mlp_net.body_inputs
+    """``mlp_net.body_inputs``' elementwise part for ``(B, L, 9, 3)`` windows: each pose about
+    the last frame's ``torso`` rotated by the heading's ``(B,)`` ``cos_back`` / ``sin_back``
+    (of minus the yaw) into the body frame; into ``disp`` ``(B, L, 9, 3)`` its displacement from
+    the last pose, ``last`` ``(B, 9, 3)`` that pose and ``velocity`` ``(B, 9, 3)`` the last step."""
+    n_frames = positions.shape[1]
+    for b in range(positions.shape[0]):
+        c, s = cos_back[b], sin_back[b]
+        ox, oy, oz = positions[b, -1, torso, 0], positions[b, -1, torso, 1], positions[b, -1, torso, 2]
+        for j in range(positions.shape[2]):
+            for t in (n_frames - 1, n_frames - 2):  # the last pose first: the others are relative to it
+                x, y = positions[b, t, j, 0] - ox, positions[b, t, j, 1] - oy
+                lx, ly, lz = c * x - s * y, s * x + c * y, positions[b, t, j, 2] - oz
+                if t == n_frames - 1:
+                    last[b, j, 0], last[b, j, 1], last[b, j, 2] = lx, ly, lz
+                else:
+                    velocity[b, j, 0] = last[b, j, 0] - lx
+                    velocity[b, j, 1] = last[b, j, 1] - ly
+                    velocity[b, j, 2] = last[b, j, 2] - lz
+            for t in range(n_frames):
+                x, y = positions[b, t, j, 0] - ox, positions[b, t, j, 1] - oy
+                disp[b, t, j, 0] = (c * x - s * y) - last[b, j, 0]
+                disp[b, t, j, 1] = (s * x + c * y) - last[b, j, 1]
+                disp[b, t, j, 2] = (positions[b, t, j, 2] - oz) - last[b, j, 2]
+
+
+@numba.njit(cache=True, nogil=True)
+def decode(  # pragma: no cover - compiled; MotionMLPPredictor._network and forecast_batch's numpy
+    last, gain, velocity, corr, unit, spread, cos_yaw, sin_yaw, torso, world_last, fade, scale, mean, raw_mean,
+    sigma, raw_sigma,
+):
+    """The network's outputs into the world: the body-frame mean ``last + gain[h] velocity +
+    unit corr`` (``corr`` ``(B, H, 9, 3)`` in ``unit`` m) rotated by the yaw about the last
+    frame's torso ``(B, 3)`` into ``raw_mean``, and with the offset to the last observed pose
+    ``world_last`` ``(B, 9, 3)`` faded by ``fade`` ``(H,)`` into ``mean``; the per-axis sigma
+    ``unit spread`` (``spread`` = exp of the log sigma) rotated as a variance into ``raw_sigma``
+    and times ``scale`` ``(H, 9)`` into ``sigma``. All ``(B, H, 9, 3)``."""
+    for b in range(corr.shape[0]):
+        c, s = cos_yaw[b], sin_yaw[b]
+        cc, ss = c * c, s * s
+        for h in range(corr.shape[1]):
+            for j in range(corr.shape[2]):
+                bx = (last[b, j, 0] + gain[h] * velocity[b, j, 0]) + unit * corr[b, h, j, 0]
+                by = (last[b, j, 1] + gain[h] * velocity[b, j, 1]) + unit * corr[b, h, j, 1]
+                bz = (last[b, j, 2] + gain[h] * velocity[b, j, 2]) + unit * corr[b, h, j, 2]
+                raw_mean[b, h, j, 0] = (c * bx - s * by) + torso[b, 0]
+                raw_mean[b, h, j, 1] = (s * bx + c * by) + torso[b, 1]
+                raw_mean[b, h, j, 2] = bz + torso[b, 2]
+                ux, uy, uz = unit * spread[b, h, j, 0], unit * spread[b, h, j, 1], unit * spread[b, h, j, 2]
+                vx, vy = ux * ux, uy * uy
+                raw_sigma[b, h, j, 0] = math.sqrt(cc * vx + ss * vy)
+                raw_sigma[b, h, j, 1] = math.sqrt(ss * vx + cc * vy)
+                raw_sigma[b, h, j, 2] = math.sqrt(uz * uz)
+                for k in range(3):
+                    mean[b, h, j, k] = raw_mean[b, h, j, k] - fade[h] * (raw_mean[b, 0, j, k] - world_last[b, j, k])
+                    sigma[b, h, j, k] = raw_sigma[b, h, j, k] * scale[h, j]

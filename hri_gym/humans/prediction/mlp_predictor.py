@@ -26,10 +26,17 @@ from typing import IO, Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from hri_gym.humans.prediction import kernels
 from hri_gym.humans.prediction import representation as rep
 from hri_gym.humans.prediction.base import DEFAULT_RATE_HZ, Prediction, _check_rate, prepare_history
-from hri_gym.humans.prediction.mlp_net import LOG_SIGMA_RANGE, UNIT_M, MLPWeights, body_inputs
-from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, TORSO
+from hri_gym.humans.prediction.mlp_net import (
+    LOG_SIGMA_RANGE,
+    UNIT_M,
+    MLPWeights,
+    body_inputs,
+    history_projection,
+)
+from hri_gym.humans.skeleton import JOINT_NAMES, L_SHOULDER, N_JOINTS, R_SHOULDER, TORSO
 
 __all__ = ["MLP_PACKAGE_DIR", "MLPCalibration", "MLPForecast", "MotionMLPPredictor", "MotionPrediction"]
 
@@ -163,9 +170,12 @@ class MotionMLPPredictor:
         back = np.argmax(valid[:, ::-1], axis=1)
         return np.where(valid.any(axis=1), back, valid.shape[1])
 
-    def forecast_batch(self, positions: npt.ArrayLike, valid: npt.ArrayLike | None = None) -> MLPForecast:
+    def forecast_batch(
+        self, positions: npt.ArrayLike, valid: npt.ArrayLike | None = None, *, compiled: bool = True
+    ) -> MLPForecast:
         """Forecast *filled* windows ``(B, L, 9, 3)`` (as :func:`prepare_history` leaves them)
-        with their observed masks ``(B, L, 9)`` (None: all observed)."""
+        with their observed masks ``(B, L, 9)`` (None: all observed). ``compiled`` False: the
+        elementwise work in numpy, as :mod:`~hri_gym.humans.prediction.kernels` must match it."""
         pos = np.asarray(positions, dtype=float)
         if pos.ndim != 4 or pos.shape[1:] != (self.history_length, N_JOINTS, 3):
             raise ValueError(f"positions must have shape (B, {self.history_length}, {N_JOINTS}, 3); got {pos.shape}")
@@ -174,40 +184,59 @@ class MotionMLPPredictor:
             raise ValueError(f"valid must have shape {pos.shape[:3]}; got {val.shape}")
         h = self.horizon
         last = pos[:, -1]
-        yaw, ok = rep.estimate_heading(pos, val)
-        stale = self._staleness(val)
-        ok = ok & (stale.max(axis=1) <= self.max_stale_frames) & np.isfinite(pos).all(axis=(1, 2, 3))
+        if compiled:
+            yaw, ok, stale = np.empty(len(pos)), np.ones(len(pos), bool), np.empty((len(pos), N_JOINTS), np.int64)
+            kernels.heading(pos, val, L_SHOULDER, R_SHOULDER, rep.HEADING_FRAMES, rep.MIN_SHOULDER_WIDTH, yaw, ok)
+            kernels.window_checks(pos, val, self.max_stale_frames, stale, ok)
+        else:
+            yaw, ok = rep.estimate_heading(pos, val)
+            stale = self._staleness(val)
+            ok = ok & (stale.max(axis=1) <= self.max_stale_frames) & np.isfinite(pos).all(axis=(1, 2, 3))
+        network = self._network if compiled else self._network_reference
         if ok.all():  # the usual case: no fallback arrays to build
-            raw_mean, raw_sigma = self._network(pos, yaw)
-            mean = raw_mean - self._fade[None, :, None, None] * (raw_mean[:, :1] - last[:, None])
-            return MLPForecast(mean, raw_mean, raw_sigma * self.calibration.scale[None, :, :, None], raw_sigma, ok, last)
+            mean, raw_mean, sigma, raw_sigma = network(pos, yaw, last)
+            return MLPForecast(mean, raw_mean, sigma, raw_sigma, ok, last)
         mean = np.repeat(last[:, None], h, axis=1)
         raw_mean = mean.copy()
         sigma = self._zero_velocity_sigma(stale)
         raw_sigma = sigma.copy()
         idx = np.flatnonzero(ok)
         if len(idx):
-            m, s = self._network(pos[idx], yaw[idx])
-            raw_mean[idx] = m
-            mean[idx] = m - self._fade[None, :, None, None] * (m[:, :1] - last[idx, None])
-            raw_sigma[idx] = s
-            sigma[idx] = s * self.calibration.scale[None, :, :, None]
+            mean[idx], raw_mean[idx], sigma[idx], raw_sigma[idx] = network(pos[idx], yaw[idx], last[idx])
         return MLPForecast(mean, raw_mean, sigma, raw_sigma, ok, last)
 
-    def _network(self, pos: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World-frame raw mean and per-axis sigma ``(b, H, 9, 3)`` of windows the network runs on."""
-        inputs, velocity, last = body_inputs(pos, yaw, self.weights.history_dct)
+    def _network(self, pos: np.ndarray, yaw: np.ndarray, last: np.ndarray) -> np.ndarray:
+        """``(mean, raw_mean, sigma, raw_sigma)``, each ``(b, H, 9, 3)`` in the world frame, of
+        windows the network runs on, their last poses ``last`` ``(b, 9, 3)``: the network in
+        numpy, the elementwise work around it compiled (:meth:`_network_reference` in numpy)."""
+        b = pos.shape[0]
+        disp, body_last, velocity = np.empty(pos.shape), np.empty((b, N_JOINTS, 3)), np.empty((b, N_JOINTS, 3))
+        kernels.body_window(pos, TORSO, np.cos(-yaw), np.sin(-yaw), disp, body_last, velocity)
+        proj = np.einsum("tl,bljc->btjc", history_projection(pos.shape[1], self.weights.history_dct), disp)
+        coef, log_coef = self.weights.run(np.concatenate([proj, body_last[:, None]], axis=1))
+        shape = (b, self.horizon, N_JOINTS, 3)
+        corr = (self._mean_basis @ coef.astype(float)).reshape(shape)
+        spread = np.exp(np.clip(self._sigma_basis @ log_coef.astype(float), *LOG_SIGMA_RANGE)).reshape(shape)
+        out = np.empty((4, *shape))
+        kernels.decode(body_last, self._gain, velocity, corr, UNIT_M, spread, np.cos(yaw), np.sin(yaw), pos[:, -1, TORSO],
+                       last, self._fade, self.calibration.scale, *out)
+        return out
+
+    def _network_reference(self, pos: np.ndarray, yaw: np.ndarray, last: np.ndarray) -> np.ndarray:
+        """:meth:`_network` in numpy."""
+        inputs, velocity, body_last = body_inputs(pos, yaw, self.weights.history_dct)
         coef, log_coef = self.weights.run(inputs)
         b, h = pos.shape[0], self.horizon
         corr = (self._mean_basis @ coef.astype(float)).reshape(b, h, N_JOINTS, 3)
-        body = last[:, None] + self._gain[None, :, None, None] * velocity[:, None] + UNIT_M * corr
+        body = body_last[:, None] + self._gain[None, :, None, None] * velocity[:, None] + UNIT_M * corr
         log_s = np.clip(self._sigma_basis @ log_coef.astype(float), *LOG_SIGMA_RANGE)
         var = (UNIT_M * np.exp(log_s)).reshape(b, h, N_JOINTS, 3) ** 2
-        mean = rep.rotate_z(body, yaw) + pos[:, -1, TORSO][:, None, None, :]
+        raw_mean = rep.rotate_z(body, yaw) + pos[:, -1, TORSO][:, None, None, :]
         c, s = np.cos(yaw)[:, None, None], np.sin(yaw)[:, None, None]
         vx, vy = var[..., 0], var[..., 1]
-        world = np.stack([c * c * vx + s * s * vy, s * s * vx + c * c * vy, var[..., 2]], axis=-1)
-        return mean, np.sqrt(world)
+        raw_sigma = np.sqrt(np.stack([c * c * vx + s * s * vy, s * s * vx + c * c * vy, var[..., 2]], axis=-1))
+        mean = raw_mean - self._fade[None, :, None, None] * (raw_mean[:, :1] - last[:, None])
+        return np.stack([mean, raw_mean, raw_sigma * self.calibration.scale[None, :, :, None], raw_sigma])
 
     def _zero_velocity_sigma(self, stale: np.ndarray) -> np.ndarray:
         """``(B, H, 9, 3)`` the fallback's sigma, each joint's frames shifted by its staleness."""

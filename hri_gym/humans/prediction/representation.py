@@ -186,8 +186,13 @@ def estimate_limb_lengths(
     return np.where(good, med, np.nan), good.all(axis=-1)
 
 
+#: :func:`estimate_heading`'s defaults: frames of the mean shoulder line, and its shortest
+#: horizontal width (m) that gives a heading.
+HEADING_FRAMES, MIN_SHOULDER_WIDTH = 5, 0.05
+
+
 def estimate_heading(
-    positions: np.ndarray, valid: np.ndarray, *, frames: int = 5, min_width: float = 0.05
+    positions: np.ndarray, valid: np.ndarray, *, frames: int = HEADING_FRAMES, min_width: float = MIN_SHOULDER_WIDTH
 ) -> tuple[np.ndarray, np.ndarray]:
     """The person's heading (rad about z) from the mean shoulder line of the last observations.
 
