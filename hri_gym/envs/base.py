@@ -282,7 +282,7 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         act = np.asarray(action, dtype=float)
         if act.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}; got {act.shape}")
-        if not np.isfinite(act).all():
+        if not all_finite(act):
             raise ValueError(
                 f"action contains NaN or infinite values: {act!r}; the robot was not moved "
                 "(check the policy's output)"

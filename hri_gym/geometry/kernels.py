@@ -48,37 +48,56 @@ def region_margin(margin, active, out):  # pragma: no cover - compiled; held to 
         out[r] = best
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clamp01(t):  # pragma: no cover - compiled
+    return 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+
+
+@numba.njit(cache=True, nogil=True)
+def _slot_margins(px, py, pz, ax_, ay_, az_, ux_, uy_, uz_, inv_uu, ds_a, ds_slope, out):  # pragma: no cover - compiled
+    """``out[k]``: the margin (distance less safe distance, m) from the point ``p`` to slot
+    ``k`` of one region, its segment ``a + t u`` (coordinate rows ``a*_``, ``u*_``)."""
+    for k in range(out.shape[0]):
+        ax, ay, az = px - ax_[k], py - ay_[k], pz - az_[k]
+        ux, uy, uz = ux_[k], uy_[k], uz_[k]
+        t = _clamp01((ax * ux + ay * uy + az * uz) * inv_uu[k])
+        vx, vy, vz = ax - t * ux, ay - t * uy, az - t * uz
+        out[k] = np.sqrt(vx * vx + vy * vy + vz * vz) - (ds_a[k] + t * ds_slope[k])
+
+
 @numba.njit(cache=True, nogil=True)
 def _critical_kernel(  # pragma: no cover - compiled; its results are tested through the class
     p, a, u, inv_uu, zero_len, ds_a, ds_slope, slot_pose, tri_p0, tri_n, tri_m1, tri_m2, tri_ds,
     tri_pose, tri_region, out_margin, out_d, out_ds, out_closest, out_dir, out_case, out_pose,
     out_slot, out_t, out_tri, out_w,
 ):
-    """For each robot point and region, the slot (segment) or triangle of smallest margin."""
-    n_e, n_r, n_k = p.shape[0], a.shape[0], a.shape[1]
+    """For each robot point and region, the slot (segment) or triangle of smallest margin.
+
+    The slots in two passes: every slot's margin (:func:`_slot_margins`, a loop the compiler
+    vectorises), then the first smallest, whose closest place is worked out again with the same
+    arithmetic; a slot unused or touching a lost joint (safe distance -inf) has margin +inf."""
+    n_e, n_r, n_k = p.shape[0], a.shape[0], a.shape[2]
+    margins = np.empty(n_k)
     for e in range(n_e):
         px, py, pz = p[e, 0], p[e, 1], p[e, 2]
         for r in range(n_r):
+            _slot_margins(px, py, pz, a[r, 0], a[r, 1], a[r, 2], u[r, 0], u[r, 1], u[r, 2], inv_uu[r], ds_a[r],
+                          ds_slope[r], margins)
             best = np.inf
+            bslot = btri = -1
+            for k in range(n_k):
+                if margins[k] < best:
+                    best, bslot = margins[k], k
             bd = bds = bt = np.nan
             bvx = bvy = bvz = np.nan
-            bslot = btri = -1
             bw0 = bw1 = bw2 = 0.0
-            for k in range(n_k):
-                dsa = ds_a[r, k]
-                if dsa == -np.inf:
-                    continue  # unused slot, or one touching a lost joint
-                ax, ay, az = px - a[r, k, 0], py - a[r, k, 1], pz - a[r, k, 2]
-                ux, uy, uz = u[r, k, 0], u[r, k, 1], u[r, k, 2]
-                t = (ax * ux + ay * uy + az * uz) * inv_uu[r, k]
-                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-                vx, vy, vz = ax - t * ux, ay - t * uy, az - t * uz
-                d = np.sqrt(vx * vx + vy * vy + vz * vz)
-                ds = dsa + t * ds_slope[r, k]
-                if d - ds < best:
-                    best, bd, bds, bt = d - ds, d, ds, t
-                    bvx, bvy, bvz = vx, vy, vz
-                    bslot = k
+            if bslot >= 0:
+                k = bslot
+                ax, ay, az = px - a[r, 0, k], py - a[r, 1, k], pz - a[r, 2, k]
+                ux, uy, uz = u[r, 0, k], u[r, 1, k], u[r, 2, k]
+                t = _clamp01((ax * ux + ay * uy + az * uz) * inv_uu[r, k])
+                bvx, bvy, bvz = ax - t * ux, ay - t * uy, az - t * uz
+                bd, bds, bt = np.sqrt(bvx * bvx + bvy * bvy + bvz * bvz), ds_a[r, k] + t * ds_slope[r, k], t
             if r == tri_region:
                 for k in range(tri_p0.shape[0]):
                     ax, ay, az = px - tri_p0[k, 0], py - tri_p0[k, 1], pz - tri_p0[k, 2]
@@ -156,7 +175,7 @@ def _slots_kernel(  # pragma: no cover - compiled; held to _slots_reference by t
                 for c in range(3):
                     a = pos[p, ja, c]
                     u = pos[p, jb, c] - a
-                    a_out[r, i, c], u_out[r, i, c] = a, u
+                    a_out[r, c, i], u_out[r, c, i] = a, u
                     uu += u * u
                 inv_uu_out[r, i] = 1.0 / uu if uu > 1e-24 else 0.0
                 zero_len_out[r, i] = uu <= 1e-24
@@ -211,8 +230,9 @@ def _triangle_kernel(  # pragma: no cover - compiled; held to _prepare_triangle_
 def _slots_reference(
     clean: np.ndarray, ok: np.ndarray, region_ds: np.ndarray, joint_ds: np.ndarray
 ) -> tuple[np.ndarray, ...]:
-    """The slot arrays of :class:`SkeletonObstacle` in numpy: ``a``, ``u``, ``inv_uu``,
-    ``zero_len``, ``ds_a``, ``ds_slope``, ``missing``."""
+    """The slot arrays of :class:`SkeletonObstacle` in numpy: ``a`` and ``u`` ``(R, 3, K)``
+    (coordinate-major, so the slot search runs over contiguous rows), ``inv_uu``, ``zero_len``,
+    ``ds_a``, ``ds_slope`` ``(R, K)``, ``missing`` ``(R,)``."""
     n = clean.shape[0]
     a = clean[:, _SLOT_A]  # (P, R, W, 3)
     b = clean[:, _SLOT_B]
@@ -226,8 +246,8 @@ def _slots_reference(
     ds_a = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_A], 1, 0).reshape(n_r, n * width)
     ds_b = np.moveaxis(region_ds[None, :, None] + joint_ds[:, _SLOT_B], 1, 0).reshape(n_r, n * width)
     return (
-        a_r, u_r, inv_uu, uu <= 1e-24, np.where(slot_ok, ds_a, -np.inf), np.where(slot_ok, ds_b - ds_a, 0.0),
-        ~slot_ok.any(axis=1),
+        np.ascontiguousarray(a_r.transpose(0, 2, 1)), np.ascontiguousarray(u_r.transpose(0, 2, 1)), inv_uu,
+        uu <= 1e-24, np.where(slot_ok, ds_a, -np.inf), np.where(slot_ok, ds_b - ds_a, 0.0), ~slot_ok.any(axis=1),
     )
 
 

@@ -147,7 +147,7 @@ class SkeletonObstacle:
         n_r, width = _SLOT_A.shape
         # Slots of a region from all poses side by side: (R, P * W), in one compiled pass
         # (_slots_reference is the numpy version); same-shaped outputs share an allocation.
-        self._a, self._u = np.empty((2, n_r, n * width, 3))
+        self._a, self._u = np.empty((2, n_r, 3, n * width))  # coordinate-major: (R, 3, P * W)
         self._inv_uu, self._ds_a, self._ds_slope = np.empty((3, n_r, n * width))
         self._zero_len = np.empty((n_r, n * width), dtype=np.bool_)
         self.missing = np.empty(n_r, dtype=np.bool_)
