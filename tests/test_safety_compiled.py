@@ -42,6 +42,7 @@ def _tick_pairs(env: Any, steps: int, seed: int = 0) -> dict[str, Any]:
         mujoco.mj_copyData(saved, base.model, base.data)
         previous, last = base._qd_cmd.copy(), filt._last_tick_time
         ticks, why = run_ticks(motion, 1)
+        base.compiled_tick.finish()  # the report of the compiled tick, as the env hands it over
         if not ticks:
             out["python"] += 1
             return ticks, why

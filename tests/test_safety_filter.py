@@ -384,8 +384,12 @@ class _NaNPredictor:
         sigma = np.zeros((self.horizon, N_JOINTS))
         if self.what == "mean":
             mean[3, HEAD] = np.nan
-        else:
+        elif self.what == "sigma":
             sigma[2, 4] = np.inf
+        elif self.what == "flat mean":  # one pose, not a forecast: broadcasting it must not pass
+            mean = mean[0]
+        else:  # "short sigma"
+            sigma = sigma[:-1]
         return SimpleNamespace(mean=mean, point_sigma=sigma, made_at=made_at, horizon_s=self.horizon / 30, rate_hz=30.0)
 
 
@@ -400,11 +404,13 @@ def test_stop_when_the_predictor_raises_and_resume() -> None:
     assert not filt.report.stopped, filt.report.summary()
 
 
-@pytest.mark.parametrize("what", ["mean", "sigma"])
-def test_stop_when_the_predictor_returns_nan(what) -> None:
+@pytest.mark.parametrize("what", ["mean", "sigma", "flat mean", "short sigma"])
+def test_stop_when_the_predictor_returns_nan_or_wrong_shapes(what) -> None:
     filt = make_filter(_NaNPredictor(what), k_sigma=1.0)
     tick = _moving_tick(far_person(0.0))
     assert_stop(filt, tick, filt(tick), reasons.PREDICTOR_FAILED)
+    if what in ("flat mean", "short sigma"):
+        assert "are not (H, 9, 3) and (H, 9)" in filt.report.reason
 
 
 def test_stop_when_the_prediction_runs_out() -> None:

@@ -294,35 +294,7 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         act = np.minimum(np.maximum(act, space.low), space.high)  # np.clip, without its overhead
         self._apply_gripper(act)
         motion = act[: act.shape[0] - self.n_extra_actions]
-        collision = False
-        contacts: list[tuple[str, str, float]] = []
-        compiled = self.compiled_tick if self.tick_controller is not None else None
-        fused = self.fused_ticks and self._fused_args is not None and (self.tick_controller is None or compiled)
-        if fused and self.action_mode == "ee_velocity" and not self.attitude_goal_per_step:
-            fused = False
-        done, prepared = 0, False
-        while done < self.n_substeps:
-            if fused:
-                ticks, why = self._run_ticks(motion, self.n_substeps - done)
-                done += ticks
-                if why == kernels.TICKS_CONTACT:
-                    collision = True
-                    contacts = self._human_contacts()
-                    continue
-                if done == self.n_substeps:
-                    break
-                # The person's new frame set up, the kernel runs the tick; where it returns
-                # again at once (a compiled controller that cannot decide), the plain tick.
-                if (ticks or not prepared) and self._prepare_fused_tick(self.data.time):
-                    prepared = True
-                    continue
-            prepared = False
-            # The plain tick: with a tick controller (it is Python), where the fused one is
-            # off, or where the person's frames do not follow the clock.
-            if self._control_tick(motion):
-                collision = True
-                contacts = self._human_contacts()
-            done += 1
+        collision, contacts = self._step_ticks(motion)
         self._contacts = contacts
         # mj_step leaves the kinematics one integration behind; bring them up to date once.
         mujoco.mj_kinematics(self.model, self.data)
@@ -332,6 +304,47 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         return self._observation(), reward, terminated, False, info
 
     # -- the control loop -----------------------------------------------------------------------
+
+    def _step_ticks(self, motion: np.ndarray) -> tuple[bool, list[tuple[str, str, float]]]:
+        """The step's control ticks, fused where they can be, else plain: whether the robot
+        touched the person, and the contacts of the last tick that did."""
+        collision = False
+        contacts: list[tuple[str, str, float]] = []
+        compiled = self.compiled_tick if self.tick_controller is not None else None
+        fused = self.fused_ticks and self._fused_args is not None and (self.tick_controller is None or compiled)
+        if fused and self.action_mode == "ee_velocity" and not self.attitude_goal_per_step:
+            fused = False
+        done, prepared = 0, False
+        try:
+            while done < self.n_substeps:
+                if fused:
+                    ticks, why = self._run_ticks(motion, self.n_substeps - done)
+                    done += ticks
+                    if why == kernels.TICKS_CONTACT:
+                        collision = True
+                        contacts = self._human_contacts()
+                        continue
+                    if done == self.n_substeps:
+                        break
+                    # The person's new frame set up, the kernel runs the tick; where it returns
+                    # again at once (a compiled controller that cannot decide), the plain tick.
+                    if (ticks or not prepared) and self._prepare_fused_tick(self.data.time):
+                        prepared = True
+                        continue
+                prepared = False
+                # The plain tick: with a tick controller (it is Python), where the fused one is
+                # off, or where the person's frames do not follow the clock; it reads the
+                # controller's report and clock as the compiled ticks before it left them.
+                if compiled is not None:
+                    compiled.finish()
+                if self._control_tick(motion):
+                    collision = True
+                    contacts = self._human_contacts()
+                done += 1
+        finally:  # the compiled ticks' report and counts handed over, whatever happened
+            if compiled is not None:
+                compiled.finish()
+        return collision, contacts
 
     def _control_tick(self, motion: np.ndarray) -> bool:
         """One control period: command, limits, physics. Returns True on robot-human contact."""

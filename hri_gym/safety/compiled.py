@@ -81,8 +81,13 @@ class CompiledTick:
     Args:
         controller: the filter (:func:`unsupported` says which it can run).
         model: the env's MuJoCo model (its sites ``<entity>_site`` are the entities).
-        absorb: called after each run with the ticks it ran, the smallest margin per region
-            over them (m, ``(3,)``, NaN where none), and their total and largest solve time (s).
+        absorb: called by :meth:`finish` with the ticks run since the last call, the smallest
+            margin per region over them (m, ``(3,)``, NaN where none), and their total and
+            largest solve time (s).
+
+    The env calls :meth:`run` for each stretch of compiled ticks (they end at camera frames)
+    and :meth:`finish` before a Python tick and at the end of its step: the controller's report
+    and clock, and the counts, are handed over once for the stretches between.
     """
 
     def __init__(
@@ -96,6 +101,8 @@ class CompiledTick:
         self._model = model
         self._kin = mujoco.MjData(model)  # the kinematics' own data (see the module)
         self.stats = np.zeros(_N_STATS)
+        self._pending = False  # ticks run since the last finish()
+        self._person: tuple[Any, Any, Any] = (None, None, None)  # person()'s last answer and its inputs
         self._built: tuple[Any, ...] = ()
         self._static: tuple[Any, ...] = ()
 
@@ -142,9 +149,16 @@ class CompiledTick:
         obstacle, fresh, rows = ctl.person.obstacle, ctl.person.freshness(), ctl._tick_rows
         if ctl.frame_error is not None or obstacle is None or fresh is None or obstacle.has_velocities:
             return None
-        if rows is None or not ctl._default_problem(rows) or ctl.guarded_region_missing(obstacle):
+        if rows is None or not ctl._default_problem(rows):
             return None
-        return (*fresh, *obstacle.kernel_arrays)
+        last_obstacle, last_fresh, last = self._person
+        if obstacle is last_obstacle and fresh == last_fresh:  # no new frame since the last run
+            return last
+        if ctl.guarded_region_missing(obstacle):
+            return None
+        person = (*fresh, *obstacle.kernel_arrays)
+        self._person = (obstacle, fresh, person)
+        return person
 
     def run(self, n: int, data: mujoco.MjData, frame: HumanPose | None, args: tuple[Any, ...]) -> tuple[int, int]:
         """Up to ``n`` ticks of the env's fused loop (``args``: what
@@ -160,18 +174,28 @@ class CompiledTick:
         if person is None or settings[2] != _BACKEND:  # another solver put in since: Python
             return 0, kernels.TICKS_PYTHON
         stats = self.stats
-        stats[_LAST_TIME] = self.controller._last_tick_time
-        stats[_TICKS] = stats[_SOLVE_SUM] = stats[_SOLVE_MAX] = 0.0
-        stats[_MARGIN_MIN:_MARGIN_MIN + 3] = np.nan
+        if not self._pending:  # the first stretch since the hand-over: from the controller's clock
+            stats[_LAST_TIME] = self.controller._last_tick_time
+            stats[_TICKS] = stats[_SOLVE_SUM] = stats[_SOLVE_MAX] = 0.0
+            stats[_MARGIN_MIN:_MARGIN_MIN + 3] = np.nan
+        before = stats[_TICKS]
         try:
             ticks, why = _run(n, *args, data.qpos, self._static, person, stats)  # type: ignore[call-arg]
         except Exception:  # the control loop must not raise: the Python tick runs this tick, and stops
-            ticks, why = int(stats[_TICKS]), kernels.TICKS_PYTHON  # the ticks done before it
-        if ticks:
-            self._report()
-            margin = stats[_MARGIN_MIN:_MARGIN_MIN + 3].copy()
-            self.absorb(int(ticks), margin, float(stats[_SOLVE_SUM]), float(stats[_SOLVE_MAX]))
+            ticks, why = int(stats[_TICKS] - before), kernels.TICKS_PYTHON  # the ticks done before it
+        self._pending = self._pending or ticks > 0
         return int(ticks), int(why)
+
+    def finish(self) -> None:
+        """Hand the ticks run since the last call to the controller (its report and clock, as
+        the last of them left them) and to ``absorb``."""
+        if not self._pending:
+            return
+        self._pending = False
+        stats = self.stats
+        self._report()
+        margin = stats[_MARGIN_MIN:_MARGIN_MIN + 3].copy()
+        self.absorb(int(stats[_TICKS]), margin, float(stats[_SOLVE_SUM]), float(stats[_SOLVE_MAX]))
 
     def _report(self) -> None:
         """The controller's report and clock as the run's last tick left them."""

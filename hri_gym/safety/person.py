@@ -109,15 +109,22 @@ class PersonTracker:
             self.history.push(frame)
             try:
                 prediction = self.predictor.predict(self.history.array, self.history.mask, made_at=frame.time)
-                mean, sigma = prediction.mean, prediction.point_sigma
-                if not (finite(np.asarray(mean, dtype=float)) and finite(np.asarray(sigma, dtype=float))):
+                mean = np.asarray(prediction.mean, dtype=float)
+                sigma = np.asarray(prediction.point_sigma, dtype=float)
+                n = len(mean)
+                if mean.shape != (n, *current.shape) or sigma.shape != (n, current.shape[0]):
+                    raise ValueError(f"the prediction's mean {mean.shape} and point sigma {sigma.shape} are not "
+                                     f"(H, {current.shape[0]}, 3) and (H, {current.shape[0]})")
+                if not (finite(mean) and finite(sigma)):
                     raise ValueError("the prediction is not finite")
             except Exception as err:  # any failure of the predictor must stop, not crash
                 self._problem = f"{PREDICTOR_FAILED}: {err}"
                 self.obstacle = None
                 return
-            poses = np.concatenate((poses, mean))
-            extra = np.concatenate((np.zeros((1, current.shape[0])), self.k_sigma * sigma))
+            poses, extra = np.empty((n + 1, *current.shape)), np.empty((n + 1, current.shape[0]))
+            poses[0], poses[1:] = current, mean
+            extra[0] = 0.0
+            np.multiply(self.k_sigma, sigma, out=extra[1:])
             self._prediction_made_at = prediction.made_at
             self._prediction_horizon = prediction.horizon_s
             if velocities is not None:

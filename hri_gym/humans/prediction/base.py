@@ -353,7 +353,7 @@ class PoseHistory:
                 missing = np.zeros(N_JOINTS, dtype=bool)
                 for _ in range(min(steps - 1, self.length - 1)):
                     self._write(missing)  # skipped frames: all joints missing
-            self._last[valid] = pose.positions[valid]
+            np.copyto(self._last, pose.positions, where=valid[:, None])  # the observed joints
             self._write(valid)
             self._n_real = min(self._n_real + steps, self.length)
         self._last_time = t
