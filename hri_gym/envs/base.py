@@ -498,11 +498,12 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
 
         The env only calls it (``controller(tick)`` -> 7 joint velocities, rad/s), so any
         callable on a :class:`~hri_gym.safety.ControlTick` will do. ``compiled``: the same
-        controller for the fused loop (an object with ``run(n, data, frame, args) -> (ticks,
-        why)``, which runs up to ``n`` ticks of :func:`kernels.run_ticks` with ``args``, the
-        person's camera frame ``frame``, and leaves the ticks it cannot decide to
-        ``controller``, e.g.
-        :class:`~hri_gym.safety.compiled.CompiledTick`).
+        controller for the fused loop, e.g. :class:`~hri_gym.safety.compiled.CompiledTick`:
+        an object with ``run(n, data, frame, args) -> (ticks, why)``, which runs up to ``n``
+        ticks of :func:`kernels.run_ticks` with ``args``, the person's camera frame ``frame``,
+        and leaves the ticks it cannot decide to ``controller``; and ``finish()``, which the
+        env calls before a tick of ``controller`` and at the end of each step (where the
+        compiled ticks hand over what ``controller`` would have recorded).
         """
         self.tick_controller = controller
         self.compiled_tick = compiled if controller is not None else None

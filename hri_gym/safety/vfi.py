@@ -177,7 +177,7 @@ class VFIController(GuardedController):
         """The tick's problem is the default constraints' as :meth:`build_problem` makes it
         (no other constraint list, no replaced ``build_problem``): the rows can be assembled
         with the query."""
-        constraints = self.constraints  # the same objects (comparing constraints costs more)
+        constraints = self.constraints  # the rows' own constraint objects, in their order
         return (
             len(constraints) == 2 and constraints[0] is rows.human and constraints[1] is rows.floor
             and "build_problem" not in self.__dict__
