@@ -9,8 +9,10 @@ the guard's checks, the joint bounds, the entities' kinematics, the person's clo
 the rows, the nominal's check, the solve and the clip into the bounds. Two things differ:
 
 - the kinematics are MuJoCo's (``mj_kinematics``, ``mj_comPos``, ``mj_jacSite`` at the tick's
-  joint positions, on a data of its own: the env's is never touched, even by a tick left to
-  the Python tick) where the Python tick asks Pinocchio, and the products are plain loops
+  joint positions, on the filter's own robot model, ``RobotModel.mj_model``, and a data of its
+  own: the env's is never touched, even by a tick left to the Python tick; the robot alone,
+  without the person's bodies, its sites and Jacobians are the env model's to the bit, for a
+  quarter less time) where the Python tick asks Pinocchio, and the products are plain loops
   where it calls numpy: the numbers agree to rounding (~1e-15), not to the bit
   (``tests/test_safety_compiled.py`` holds the two together along closed-loop episodes);
 - the state it leaves is the report and the wrapper's counts, not :attr:`GuardedController.state`;
@@ -80,7 +82,6 @@ class CompiledTick:
 
     Args:
         controller: the filter (:func:`unsupported` says which it can run).
-        model: the env's MuJoCo model (its sites ``<entity>_site`` are the entities).
         absorb: called by :meth:`finish` with the ticks run since the last call, the smallest
             margin per region over them (m, ``(3,)``, NaN where none), and their total and
             largest solve time (s).
@@ -90,16 +91,14 @@ class CompiledTick:
     and clock, and the counts, are handed over once for the stretches between.
     """
 
-    def __init__(
-        self, controller: VFIController, model: mujoco.MjModel,
-        absorb: Callable[[int, np.ndarray, float, float], None],
-    ) -> None:
+    def __init__(self, controller: VFIController, absorb: Callable[[int, np.ndarray, float, float], None]) -> None:
         why = unsupported(controller)
         if why:
             raise ValueError(f"the compiled tick cannot run this filter: {why}")
         self.controller, self.absorb = controller, absorb
-        self._model = model
-        self._kin = mujoco.MjData(model)  # the kinematics' own data (see the module)
+        # The kinematics' own model and data (see the module): its sites <entity>_site are the entities.
+        self._kin_model = controller.robot.mj_model
+        self._kin = mujoco.MjData(self._kin_model)
         self.stats = np.zeros(_N_STATS)
         self._pending = False  # ticks run since the last finish()
         self._person: tuple[Any, Any, Any] = (None, None, None)  # person()'s last answer and its inputs
@@ -113,14 +112,14 @@ class CompiledTick:
         rows, solver = ctl._tick_rows, ctl.solver
         assert rows is not None
         return (
-            self._kin._address, id(solver), solver.backend, solver.max_iter, solver.tolerance,
+            self._kin_model._address, self._kin._address, id(solver), solver.backend, solver.max_iter, solver.tolerance,
             ctl.range_limit.gain, rows.human.eta_d, rows.human.one_jacobian, rows.floor.height, rows.floor.eta,
         )
 
     def _build(self) -> tuple[Any, ...]:
         """The arguments of :func:`_filter_tick` that stay between runs, in the order it
         unpacks them."""
-        ctl, model = self.controller, self._model
+        ctl, model = self.controller, self._kin_model
         cfg, rows = ctl.config, ctl._tick_rows
         assert rows is not None
         entities = cfg.entities
@@ -128,7 +127,7 @@ class CompiledTick:
         m = k + n_e
         human = rows.human
         return (
-            self._kin._address, self._kin.qpos, self._kin.site_xpos,
+            model._address, self._kin._address, self._kin.qpos, self._kin.site_xpos,
             np.array([model.site(f"{e}_site").id for e in entities], dtype=np.int32), int(model.site("ee_site").id),
             entities.index("ee") if entities[0] == "ee" else -1, np.zeros((3, model.nv)),
             np.zeros((n_e, 3)), np.zeros((n_e, 3, N_ARM)), np.zeros((3, N_ARM)),
@@ -171,7 +170,7 @@ class CompiledTick:
         if settings != self._built:
             self._static, self._built = self._build(), settings
         person = self.person()
-        if person is None or settings[2] != _BACKEND:  # another solver put in since: Python
+        if person is None or self.controller.solver.backend != _BACKEND:  # another solver put in since: Python
             return 0, kernels.TICKS_PYTHON
         stats = self.stats
         if not self._pending:  # the first stretch since the hand-over: from the controller's clock
@@ -229,7 +228,7 @@ def _run(  # pragma: no cover - compiled; held to the Python tick by the tests
             rot_err, twist, jjt, damping_eye, sol, qd_nominal,
         ):
             return i, kernels.TICKS_PYTHON
-        if not _filter_tick(m_ptr, time[0], qpos, qd_nominal, v_nominal, previous, static, person, stats, qd):
+        if not _filter_tick(time[0], qpos, qd_nominal, v_nominal, previous, static, person, stats, qd):
             return i, kernels.TICKS_PYTHON
         if kernels.tick_physics(
             m_ptr, d_ptr, ncon, contact, contact_geom, contact_size, pair, qd, previous, qd_max, dqd_max, ctrl,
@@ -247,10 +246,10 @@ def _now(ts):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _filter_tick(  # pragma: no cover - compiled; VFIController.__call__ for the default problem
-    m_ptr, t, qpos, nominal, v_nominal, previous, static, person, stats, qd,
+    t, qpos, nominal, v_nominal, previous, static, person, stats, qd,
 ):
     """The filter's command for this tick into ``qd``; False where the Python tick must run it."""
-    (k_ptr, k_qpos, site_xpos, sites, ee_site, ee_entity, jacp, positions, jac, j_t, qd_max, qdd_step, q_min, q_max, range_gain, bounds,
+    (km_ptr, k_ptr, k_qpos, site_xpos, sites, ee_site, ee_entity, jacp, positions, jac, j_t, qd_max, qdd_step, q_min, q_max, range_gain, bounds,
      floats, ints, zero, region_active, margin, active_regions, eta, one_jacobian, min_scale, floor_height,
      floor_eta, cap, rows, thesis, damping, p, c, x, max_iter, tolerance, ts) = static
     grad, h, scale, region, pose, product, g = rows
@@ -270,10 +269,10 @@ def _filter_tick(  # pragma: no cover - compiled; VFIController.__call__ for the
     lower, upper = bounds[2], bounds[3]
     # The entities' kinematics at q, on the kinematics' own data (only the arm's joints matter).
     k_qpos[:n_arm] = q
-    native.mj_kinematics(m_ptr, k_ptr)
-    native.mj_comPos(m_ptr, k_ptr)
+    native.mj_kinematics(km_ptr, k_ptr)
+    native.mj_comPos(km_ptr, k_ptr)
     for e in range(sites.shape[0]):
-        native.mj_jacSite(m_ptr, k_ptr, jacp.ctypes.data, _NULL, sites[e])
+        native.mj_jacSite(km_ptr, k_ptr, jacp.ctypes.data, _NULL, sites[e])
         for r in range(3):
             positions[e, r] = site_xpos[sites[e], r]
             for j in range(n_arm):
@@ -281,7 +280,7 @@ def _filter_tick(  # pragma: no cover - compiled; VFIController.__call__ for the
     if ee_entity >= 0:
         j_t[:] = jac[ee_entity]
     else:
-        native.mj_jacSite(m_ptr, k_ptr, jacp.ctypes.data, _NULL, ee_site)
+        native.mj_jacSite(km_ptr, k_ptr, jacp.ctypes.data, _NULL, ee_site)
         j_t[:] = jacp[:, :n_arm]
     # The person's closest places, the report's margin and the rows (TickRows, in one pass).
     _located_rows(

@@ -182,7 +182,7 @@ class SafetyFilter(ActionFilterWrapper):
             if compiled_tick or not why:
                 if why:
                     raise ValueError(f"compiled_tick=True: {why}")
-                base.set_tick_controller(self._tick, CompiledTick(self.filter, base.model, self._absorb))
+                base.set_tick_controller(self._tick, CompiledTick(self.filter, self._absorb))
 
     @property
     def config(self) -> FilterConfig:
