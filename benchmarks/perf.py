@@ -353,12 +353,16 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
         "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan"),
         "default_solver": FilterConfig().solver,
     }
-    bare = time_env(None, 6.0 * scale)
+    # Every env row over 5 s of the scene (25 blocks), all in the person's stay (t = 4-9 s; they
+    # leave from 10 s): with 2 s (10 blocks) the filter rows' medians moved by 0.3x from run to
+    # run on this VM.
+    seconds = 5.0 * scale
+    bare = time_env(None, seconds)
     r["mj_step_us"] = bare.mj_step_us
-    runs = {"env_tick": bare, "env_tick_filter_cv": time_env("constant", 2.0 * scale),
-            "env_tick_filter_learned": time_env("learned", 2.0 * scale),
-            "env_tick_filter_cv_python": time_env("constant", 2.0 * scale, compiled=False),
-            "env_tick_filter_learned_python": time_env("learned", 2.0 * scale, compiled=False)}
+    runs = {"env_tick": bare, "env_tick_filter_cv": time_env("constant", seconds),
+            "env_tick_filter_learned": time_env("learned", seconds),
+            "env_tick_filter_cv_python": time_env("constant", seconds, compiled=False),
+            "env_tick_filter_learned_python": time_env("learned", seconds, compiled=False)}
     scene = make_scene("constant")
     r["compiled_tick"] = scene.unwrapped.compiled_tick is not None  # the default tick the rows ran
     scene.close()
