@@ -871,3 +871,17 @@ def test_config_rejects_bad_values() -> None:
     ):
         with pytest.raises(ValueError):
             FilterConfig(**bad)
+
+
+def test_the_gates_jump_is_numpys_mean_joint_distance() -> None:
+    """The gate's jump, in plain floats, rounds as ``np.linalg.norm(a - b, axis=1).mean()``:
+    a jump at the threshold decides the same either way."""
+    from hri_gym.safety.frames import _mean_distance
+
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        a = rng.normal(size=(N_JOINTS, 3))
+        b = a + rng.normal(size=(N_JOINTS, 3)) * rng.uniform(0.001, 0.3)
+        assert _mean_distance(a.tolist(), b.tolist()) == float(np.linalg.norm(a - b, axis=1).mean())
+    few = rng.normal(size=(4, 3))
+    assert _mean_distance(few.tolist(), (few + 1).tolist()) == pytest.approx(np.sqrt(3))

@@ -311,6 +311,8 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         collision = False
         contacts: list[tuple[str, str, float]] = []
         compiled = self.compiled_tick if self.tick_controller is not None else None
+        # The compiled controller's hand-over (an object without one has nothing to hand over).
+        finish = getattr(compiled, "finish", None) if compiled is not None else None
         fused = self.fused_ticks and self._fused_args is not None and (self.tick_controller is None or compiled)
         if fused and self.action_mode == "ee_velocity" and not self.attitude_goal_per_step:
             fused = False
@@ -335,15 +337,15 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
                 # The plain tick: with a tick controller (it is Python), where the fused one is
                 # off, or where the person's frames do not follow the clock; it reads the
                 # controller's report and clock as the compiled ticks before it left them.
-                if compiled is not None:
-                    compiled.finish()
+                if finish is not None:
+                    finish()
                 if self._control_tick(motion):
                     collision = True
                     contacts = self._human_contacts()
                 done += 1
         finally:  # the compiled ticks' report and counts handed over, whatever happened
-            if compiled is not None:
-                compiled.finish()
+            if finish is not None:
+                finish()
         return collision, contacts
 
     def _control_tick(self, motion: np.ndarray) -> bool:
@@ -501,9 +503,9 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         controller for the fused loop, e.g. :class:`~hri_gym.safety.compiled.CompiledTick`:
         an object with ``run(n, data, frame, args) -> (ticks, why)``, which runs up to ``n``
         ticks of :func:`kernels.run_ticks` with ``args``, the person's camera frame ``frame``,
-        and leaves the ticks it cannot decide to ``controller``; and ``finish()``, which the
-        env calls before a tick of ``controller`` and at the end of each step (where the
-        compiled ticks hand over what ``controller`` would have recorded).
+        and leaves the ticks it cannot decide to ``controller``; and, where it has one,
+        ``finish()``, which the env calls before a tick of ``controller`` and at the end of each
+        step (where the compiled ticks hand over what ``controller`` would have recorded).
         """
         self.tick_controller = controller
         self.compiled_tick = compiled if controller is not None else None

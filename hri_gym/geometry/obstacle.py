@@ -39,10 +39,10 @@ _ALL_VALID = np.ones((1, N_JOINTS), dtype=np.bool_)  # no mask given: every join
 
 @functools.cache
 def _slot_poses(n_poses: int, width: int) -> np.ndarray:
-    """The read-only pose index of each of ``n_poses * width`` slots (``width`` per pose)."""
-    pose = np.repeat(np.arange(n_poses), width)
-    pose.setflags(write=False)
-    return pose
+    """The pose index of each of ``n_poses * width`` slots (``width`` per pose), shared by every
+    obstacle of that size and never written. Left writable: numba compiles a kernel apart for a
+    read-only argument, and a copied obstacle's array would be writable."""
+    return np.repeat(np.arange(n_poses), width)
 
 _ZERO_VELOCITY: dict[tuple[int, int], np.ndarray] = {}
 

@@ -11,6 +11,18 @@ from hri_gym.safety import plausibility
 from hri_gym.safety.reasons import CAMERA_COVERED, HUMAN_IMPLAUSIBLE, HUMAN_JOINTS_MISSING
 
 
+def _mean_distance(here: list[list[float]], there: list[list[float]]) -> float:
+    """The mean distance (m) between two skeletons' joints, in plain floats (on (9, 3) arrays
+    numpy's calls cost more than the arithmetic) with numpy's rounding:
+    ``np.linalg.norm(here - there, axis=1).mean()``, whose sum of 9 values is pairwise (eight
+    partial sums, then the ninth value)."""
+    d = [math.sqrt((dx * dx + dy * dy) + dz * dz)
+         for dx, dy, dz in ((a[0] - b[0], a[1] - b[1], a[2] - b[2]) for a, b in zip(here, there, strict=True))]
+    if len(d) != 9:  # another skeleton: numpy's own
+        return float(np.linalg.norm(np.subtract(here, there), axis=1).mean())
+    return ((((d[0] + d[1]) + (d[2] + d[3])) + ((d[4] + d[5]) + (d[6] + d[7]))) + d[8]) / 9
+
+
 class FrameGate:
     """Looks at each camera frame once and says whether to trust it.
 
@@ -52,9 +64,7 @@ class FrameGate:
             lost = [JOINT_NAMES[j] for j in np.flatnonzero(~frame.valid)]
             return f"{HUMAN_JOINTS_MISSING}: {', '.join(lost)}"
         if self.accepted is not None:
-            # Plain floats, as in plausibility: on (9, 3) arrays numpy's calls cost more.
-            here, there = frame.positions.tolist(), self.accepted.positions.tolist()
-            jump = sum(map(math.dist, here, there)) / len(here)
+            jump = _mean_distance(frame.positions.tolist(), self.accepted.positions.tolist())
             if jump > self.max_jump:
                 self._rejected += 1
                 if self._rejected <= self.max_rejected_frames:
