@@ -5,7 +5,11 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
+from hri_gym import _kernel_cache
+
 __version__ = "0.1.0"
+
+_kernel_cache.drop_stale()  # before any compiled kernel loads (see the module)
 
 # Time limits at registration: 25 s and 40 s at the default 50 Hz policy rate.
 _ENVS = {
