@@ -255,6 +255,30 @@ def time_filter_tick(ticks: int) -> tuple[float, float]:
     return float(np.median(times[100:])), stopped
 
 
+def bare_step_us(steps: int = 2000) -> float:
+    """Median time (us) of a bare ``mj_step`` of the table's scene with the person near, over
+    blocks of 100 steps."""
+    import mujoco
+
+    from hri_gym.policies import GoToTarget
+
+    env = make_scene(None)
+    base, policy = env.unwrapped, GoToTarget()
+    obs, info = env.reset(seed=0)
+    while base.time < NEAR_FROM_S:
+        obs, _, _, _, info = env.step(policy(obs, info))
+    m, d = base.model, mujoco.MjData(base.model)
+    mujoco.mj_copyData(d, m, base.data)
+    env.close()
+    blocks = []
+    for _ in range(max(steps // 100, 3)):
+        t0 = time.perf_counter()
+        for _ in range(100):
+            mujoco.mj_step(m, d)
+        blocks.append((time.perf_counter() - t0) / 100 * 1e6)
+    return float(np.median(blocks))
+
+
 def time_dqrobotics(ticks: int, solver: str | None = None) -> dict[str, float] | None:
     """Our tick against DQ Robotics' build of the same problem, both solved by ``solver`` (the
     default backend when None); None without dqrobotics."""
@@ -394,15 +418,20 @@ def measure(quick: bool = False, rl: bool = True) -> dict[str, Any]:
         r["dq_disagree_ticks"] = dq["disagree"]
         # The same with the compiled backend on both sides: what a solver without a library
         # call leaves of the gap (the build's share).
+        bare_before = bare_step_us()
         compiled = time_dqrobotics(int(2000 * scale), solver="goldfarb_idnani")
         assert compiled is not None
+        bare_at_dq = 0.5 * (bare_before + bare_step_us())
         r["filter_tick_ours_vs_dq_compiled_qp_us"] = compiled["ours_us"]
         r["dqrobotics_tick_compiled_qp_us"] = compiled["dq_us"]
         r["dq_speedup_compiled_qp"] = compiled["speedup"]
         # The compiled tick's filter (the default where it runs): what it adds to the env tick
         # in the table's scene, against DQ Robotics' tick of the bench's problem (the same
-        # person, predictor and zones; the bench drives the hand into the torso zone).
-        r["compiled_filter_us"] = r["env_tick_filter_cv_us"] - r["env_tick_us"]
+        # person, predictor and zones; the bench drives the hand into the torso zone). Its cost
+        # in bare steps (the two paired ratios' difference) at the speed of bare steps timed
+        # around DQ Robotics' run: absolute times from runs a minute apart moved 2x on this VM.
+        r["dq_bare_mj_step_us"] = bare_at_dq
+        r["compiled_filter_us"] = (r["env_tick_filter_cv_vs_mj_step"] - r["env_tick_vs_mj_step"]) * bare_at_dq
         r["dq_speedup_compiled_tick"] = r["dqrobotics_tick_compiled_qp_us"] / r["compiled_filter_us"]
     pred = time_predictors(int(2000 * scale))
     r["predictor_update_learned_us"] = pred["learned"]
@@ -471,7 +500,8 @@ def table(r: dict[str, Any]) -> list[str]:
                      f"{r['filter_tick_ours_vs_dq_compiled_qp_us']:.1f} / {r['dqrobotics_tick_compiled_qp_us']:.1f} us",
                      f"{r['dq_speedup_compiled_qp']:.2f}x ours", "", ""))
         if "dq_speedup_compiled_tick" in r:
-            rows.append(("compiled tick's filter (env tick with it less without) / DQ Robotics' tick, goldfarb_idnani",
+            rows.append(("compiled tick's filter (the env tick's ratios with it less without, times a bare step "
+                         "timed around DQ Robotics' run) / DQ Robotics' tick, goldfarb_idnani",
                          f"{r['compiled_filter_us']:.1f} / {r['dqrobotics_tick_compiled_qp_us']:.1f} us",
                          f"{r['dq_speedup_compiled_tick']:.2f}x ours", "", _bar({**r, "dq_speedup": r["dq_speedup_compiled_tick"]}, "dq_speedup")))
         rows.append(("ours vs DQ Robotics: largest answer difference", f"{r['dq_max_diff']:.1e} rad/s",
