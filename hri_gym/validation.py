@@ -12,6 +12,7 @@ import re
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -47,10 +48,27 @@ def did_you_mean(name: str, options: Iterable[str], *, n: int = 1, cutoff: float
     return f" ({text})" if parens else f"; {text}"
 
 
-def all_finite(values: np.ndarray) -> bool:
-    """Every entry of a small float array is finite: ``np.isfinite(values).all()``, about three
-    times faster on the 7 values of a joint vector (the control tick checks several)."""
-    return all(map(math.isfinite, values.ravel().tolist()))
+#: Up to this many values :func:`all_finite` checks in plain floats; above, in one compiled pass.
+_SMALL = 32
+
+
+def all_finite(values: np.ndarray, nonnegative: bool = False) -> bool:
+    """Every entry of a float array is finite (and, with ``nonnegative``, >= 0):
+    ``np.isfinite(values).all()`` without its per-call cost: a few values (the 7 of a joint
+    vector, which the control tick checks several times) in plain floats, more (a forecast's
+    ``(50, 9, 3)``) in one compiled pass."""
+    if values.size <= _SMALL or values.dtype != np.float64:
+        flat = values.ravel().tolist()
+        return all(map(math.isfinite, flat)) and not (nonnegative and any(v < 0 for v in flat))
+    return bool(_finite_kernel(values, nonnegative))
+
+
+@numba.njit(cache=True, nogil=True)
+def _finite_kernel(values, nonnegative):  # pragma: no cover - compiled; all_finite's large arrays
+    for x in values.flat:
+        if not math.isfinite(x) or (nonnegative and x < 0):
+            return False
+    return True
 
 
 def finite_vector(value: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:

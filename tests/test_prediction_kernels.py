@@ -72,16 +72,22 @@ def test_history_status_names_the_first_problem() -> None:
         prepare_history(pos, unseen, 50)
 
 
-def test_finite_matches_numpy() -> None:
-    values = np.random.default_rng(3).normal(size=(4, 9, 3))
-    assert kernels.finite(values) and not kernels.finite(values, nonnegative=True)
-    assert kernels.finite(np.abs(values), nonnegative=True)
-    for bad in (np.nan, np.inf, -np.inf):
-        broken = values.copy()
-        broken[3, 8, 2] = bad
-        assert not kernels.finite(broken)
-        assert not kernels.finite(broken[:, ::2])  # strided views too
-    assert kernels.finite(np.arange(3)) and not kernels.finite(-np.arange(3), nonnegative=True)
+def test_all_finite_matches_numpy_on_small_and_large_arrays() -> None:
+    """The one finite check (hri_gym.validation.all_finite): plain floats for a few values, a
+    compiled pass for a forecast's arrays, numpy's answer either way."""
+    from hri_gym.validation import all_finite
+
+    rng = np.random.default_rng(3)
+    for shape in ((7,), (4, 9, 3), (50, 9)):
+        values = rng.normal(size=shape)
+        assert all_finite(values) and not all_finite(values, nonnegative=True)
+        assert all_finite(np.abs(values), nonnegative=True)
+        for bad in (np.nan, np.inf, -np.inf):
+            broken = values.copy()
+            broken.flat[-1] = bad
+            assert not all_finite(broken)
+            assert not all_finite(broken[..., ::-1])  # strided views too
+    assert all_finite(np.arange(40)) and not all_finite(-np.arange(40), nonnegative=True)
 
 
 def test_heading_matches_estimate_heading() -> None:

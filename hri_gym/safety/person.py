@@ -9,10 +9,10 @@ import numpy.typing as npt
 
 from hri_gym.geometry import SkeletonObstacle
 from hri_gym.humans.prediction import PoseHistory, Predictor
-from hri_gym.humans.prediction.kernels import finite
 from hri_gym.humans.skeleton import HumanPose
 from hri_gym.safety.frames import FrameGate
 from hri_gym.safety.reasons import HUMAN_STALE, NO_HUMAN_DATA, PREDICTION_STALE, PREDICTOR_FAILED
+from hri_gym.validation import all_finite
 
 
 class PersonTracker:
@@ -115,7 +115,7 @@ class PersonTracker:
                 if mean.shape != (n, *current.shape) or sigma.shape != (n, current.shape[0]):
                     raise ValueError(f"the prediction's mean {mean.shape} and point sigma {sigma.shape} are not "
                                      f"(H, {current.shape[0]}, 3) and (H, {current.shape[0]})")
-                if not (finite(mean) and finite(sigma)):
+                if not (all_finite(mean) and all_finite(sigma)):
                     raise ValueError("the prediction is not finite")
             except Exception as err:  # any failure of the predictor must stop, not crash
                 self._problem = f"{PREDICTOR_FAILED}: {err}"

@@ -20,7 +20,7 @@ import numpy.typing as npt
 from hri_gym.constants import SKELETON_RATE_HZ
 from hri_gym.humans.prediction import kernels
 from hri_gym.humans.skeleton import JOINT_NAMES, N_JOINTS, HumanPose, check_mask
-from hri_gym.validation import positive
+from hri_gym.validation import all_finite, positive
 
 __all__ = [
     "DEFAULT_HISTORY_LENGTH",
@@ -98,12 +98,12 @@ class Prediction:
             raise ValueError(
                 f"Prediction.sigma must have the shape of mean {mean.shape}; got {sigma.shape}"
             )
-        if not kernels.finite(mean):
+        if not all_finite(mean):
             k, j = np.argwhere(~np.isfinite(mean).all(axis=-1))[0]
             raise ValueError(
                 f"Prediction.mean must be finite; frame {k}, joint {JOINT_NAMES[j]!r} is not"
             )
-        if not kernels.finite(sigma, nonnegative=True):
+        if not all_finite(sigma, nonnegative=True):
             raise ValueError("Prediction.sigma must be finite and >= 0 (metres)")
         made_at = float(self.made_at)
         if not math.isfinite(made_at):

@@ -2,8 +2,8 @@
 ``tests/test_prediction_kernels.py`` (to the bit: the same operations in the same order).
 
 A safety filter forecasts the person at every camera frame, inside its control loop: in numpy
-the constant-velocity forecast is some twenty small-array calls, ~180 us per frame with the
-caches cold from the physics between frames; these kernels do it in three calls.
+the constant-velocity forecast was some twenty small-array calls, ~180 us per frame with the
+caches cold from the physics between frames; these kernels do it in a few.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 
 #: :func:`history_status`'s answers.
 HISTORY_COMPLETE, HISTORY_GAPS, HISTORY_BAD_ENTRY, HISTORY_UNSEEN_JOINT = 0, 1, -1, -2
@@ -88,23 +87,6 @@ def growing_sigma(sigma_rate, rate_hz, ahead, stale, sigma):  # pragma: no cover
             s = sigma_rate * ((ahead[h] + stale[j]) / rate_hz)
             for c in range(3):
                 sigma[h, j, c] = s
-
-
-@numba.njit(cache=True, nogil=True)
-def finite_nonnegative(values, nonnegative):  # pragma: no cover - compiled; np.isfinite(v).all() (and (v >= 0).all())
-    """Every entry of ``values`` (any shape) is finite, and with ``nonnegative`` also >= 0."""
-    for x in values.flat:
-        if not math.isfinite(x) or (nonnegative and x < 0):
-            return False
-    return True
-
-
-def finite(values: np.ndarray, nonnegative: bool = False) -> bool:
-    """:func:`finite_nonnegative` of a float array (any other dtype: numpy's check)."""
-    if values.dtype != np.float64:
-        ok = bool(np.isfinite(values).all())
-        return ok and not (nonnegative and bool((values < 0).any()))
-    return bool(finite_nonnegative(values, nonnegative))
 
 
 # -- the motion MLP's window and decoding (MotionMLPPredictor.forecast_batch) -----------------
