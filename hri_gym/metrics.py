@@ -111,8 +111,17 @@ class SafetyMetrics:
         n = len(self.entities)
         if pts.shape != (n, 3):
             raise ValueError(f"points must have shape ({n}, 3), one row per entity {self.entities}; got {pts.shape}")
+        return self.update_owned(pts, human, collision, time)
+
+    def update_owned(
+        self, points: np.ndarray, human: np.ndarray, collision: bool, time: float | None = None
+    ) -> dict[str, Any]:
+        """:meth:`update` for a caller that hands over a ``points`` array it made for the
+        purpose (the env, every step: a new ``(E, 3)`` float64 array, kept as the next step's
+        previous points), without copying and checking it again; ``human`` is checked."""
+        pts = points
         h = np.ascontiguousarray(human, dtype=float)
-        if h.shape != (N_JOINTS, 3):
+        if h.shape != (N_JOINTS, 3):  # the compiled pass reads 9 joints
             raise ValueError(f"human must have shape ({N_JOINTS}, 3); got {h.shape}")
         prev, t_prev = self._prev_points, self._prev_time
         dt = time - t_prev if time is not None and t_prev is not None else 0.0

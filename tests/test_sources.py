@@ -146,3 +146,22 @@ def test_observed_poses_are_read_only_in_copies_too() -> None:
             pose.positions[0, 0] = 1.0
     with pytest.raises(ValueError, match="from_masked"):
         HumanPose.from_masked(np.zeros((9, 3)), np.ones(9, dtype=bool), 0.0)  # writeable: not masked_readonly's
+
+
+def test_array_positions_at_is_its_numpy_reference() -> None:
+    """The compiled blend gives the numpy blend's numbers to the bit: before the start, between
+    frames, past the end (held) and looping (wrapped); a time that is not finite is refused."""
+    import numpy as np
+    import pytest
+
+    from hri_gym.humans.source import ArrayHuman
+
+    rng = np.random.default_rng(11)
+    frames = rng.normal(size=(17, 9, 3))
+    for loop in (False, True):
+        source = ArrayHuman(frames, rate_hz=30.0, loop=loop)
+        for t in (-1.0, 0.0, 1 / 30, *rng.uniform(-0.5, 2.0, 300), 16 / 30, 5.0):
+            np.testing.assert_array_equal(source.positions_at(t), source.positions_at_reference(t))
+    for bad in (float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="finite time"):
+            ArrayHuman(frames).positions_at(bad)

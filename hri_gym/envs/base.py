@@ -480,7 +480,8 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
             )[self._entity_order]
         else:  # sites only, in the entities' order
             points = self.data.site_xpos[self._entity_sites]
-        step = self.metrics.update(points, self._human_positions, collision=collision, time=self.time)
+        # The fancy index (and the concatenation) made a new (E, 3) array: the metrics keep it.
+        step = self.metrics.update_owned(points, self._human_positions, collision=collision, time=self.time)
         info: dict[str, Any] = {
             "time": self.time,
             **step,

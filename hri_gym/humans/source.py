@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -186,6 +187,14 @@ class ArrayHuman(HumanSource):
         return n - 1, self._truth[n - 1], self._truth[n - 1], 0.0
 
     def positions_at(self, t: float) -> np.ndarray:
+        # One compiled call (the env asks at every step); positions_at_reference is the numpy.
+        t = float(t)
+        if not math.isfinite(t):  # the compiled index would be garbage, not an error
+            raise ValueError(f"t must be a finite time (s); got {t!r}")
+        return _blend_frames(self._truth, t, self.rate_hz, self.loop)
+
+    def positions_at_reference(self, t: float) -> np.ndarray:
+        """:meth:`positions_at` in numpy."""
         s = max(t, 0.0) * self.rate_hz
         k = int(s)
         w = s - k
@@ -210,3 +219,23 @@ class ArrayHuman(HumanSource):
         pose = HumanPose.from_masked(self._seen[i], self._seen_valid[i], time=k / self.rate_hz)
         self._last_seen = (k, pose)
         return pose
+
+
+@numba.njit(cache=True, nogil=True)
+def _blend_frames(frames, t, rate_hz, loop):  # pragma: no cover - compiled; ArrayHuman.positions_at_reference
+    """The ``(9, 3)`` pose at ``t`` (s) between the two ``(T, 9, 3)`` frames around it, held at
+    the ends (or wrapped, with ``loop``): ``a + w (b - a)``."""
+    s = max(t, 0.0) * rate_hz
+    k = int(s)
+    w = s - k
+    n = frames.shape[0]
+    if loop:
+        i, j = k % n, (k + 1) % n
+    else:
+        i, j = min(max(k, 0), n - 1), min(max(k + 1, 0), n - 1)
+    out = np.empty((frames.shape[1], 3))
+    for p in range(frames.shape[1]):
+        for c in range(3):
+            a = frames[i, p, c]
+            out[p, c] = a + w * (frames[j, p, c] - a)
+    return out
