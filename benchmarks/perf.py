@@ -85,6 +85,19 @@ def make_scene(predictor: str | None, control_hz: float = 1000.0, compiled: bool
     return env
 
 
+def near_scene(predictor: str | None, compiled: bool | None = None) -> tuple[Any, Any, Any, Any]:
+    """:func:`make_scene` stepped by the go-to-target policy to ``NEAR_FROM_S`` (the person
+    near): ``(env, policy, obs, info)``."""
+    from hri_gym.policies import GoToTarget
+
+    env = make_scene(predictor, compiled=compiled)
+    base, policy = env.unwrapped, GoToTarget()
+    obs, info = env.reset(seed=0)
+    while base.time < NEAR_FROM_S:
+        obs, _, _, _, info = env.step(policy(obs, info))
+    return env, policy, obs, info
+
+
 @dataclass
 class EnvTiming:
     tick_us: float  # median env.step time / control ticks per step
@@ -106,14 +119,8 @@ def time_env(predictor: str | None, seconds: float, block: int = 10, compiled: b
     """
     import mujoco
 
-    from hri_gym.policies import GoToTarget
-
-    env = make_scene(predictor, compiled=compiled)
+    env, policy, obs, info = near_scene(predictor, compiled)
     base = env.unwrapped
-    policy = GoToTarget()
-    obs, info = env.reset(seed=0)
-    while base.time < NEAR_FROM_S:
-        obs, _, _, _, info = env.step(policy(obs, info))
     blocks = max(round(seconds / base.dt / block), 3)
     m, d = base.model, mujoco.MjData(base.model)
     walls, bare = np.empty(blocks), np.empty(blocks)
@@ -260,13 +267,8 @@ def bare_step_us(steps: int = 2000) -> float:
     blocks of 100 steps."""
     import mujoco
 
-    from hri_gym.policies import GoToTarget
-
-    env = make_scene(None)
-    base, policy = env.unwrapped, GoToTarget()
-    obs, info = env.reset(seed=0)
-    while base.time < NEAR_FROM_S:
-        obs, _, _, _, info = env.step(policy(obs, info))
+    env, *_ = near_scene(None)
+    base = env.unwrapped
     m, d = base.model, mujoco.MjData(base.model)
     mujoco.mj_copyData(d, m, base.data)
     env.close()

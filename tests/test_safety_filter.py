@@ -883,5 +883,3 @@ def test_the_gates_jump_is_numpys_mean_joint_distance() -> None:
         a = rng.normal(size=(N_JOINTS, 3))
         b = a + rng.normal(size=(N_JOINTS, 3)) * rng.uniform(0.001, 0.3)
         assert _mean_distance(a.tolist(), b.tolist()) == float(np.linalg.norm(a - b, axis=1).mean())
-    few = rng.normal(size=(4, 3))
-    assert _mean_distance(few.tolist(), (few + 1).tolist()) == pytest.approx(np.sqrt(3))

@@ -12,14 +12,14 @@ from hri_gym.safety.reasons import CAMERA_COVERED, HUMAN_IMPLAUSIBLE, HUMAN_JOIN
 
 
 def _mean_distance(here: list[list[float]], there: list[list[float]]) -> float:
-    """The mean distance (m) between two skeletons' joints, in plain floats (on (9, 3) arrays
-    numpy's calls cost more than the arithmetic) with numpy's rounding:
+    """The mean distance (m) between two skeletons' 9 joints (a ``HumanPose`` has 9), in plain
+    floats (on (9, 3) arrays numpy's calls cost more than the arithmetic) with numpy's rounding:
     ``np.linalg.norm(here - there, axis=1).mean()``, whose sum of 9 values is pairwise (eight
     partial sums, then the ninth value)."""
-    d = [math.sqrt((dx * dx + dy * dy) + dz * dz)
-         for dx, dy, dz in ((a[0] - b[0], a[1] - b[1], a[2] - b[2]) for a, b in zip(here, there, strict=True))]
-    if len(d) != 9:  # another skeleton: numpy's own
-        return float(np.linalg.norm(np.subtract(here, there), axis=1).mean())
+    d = []
+    for (ax, ay, az), (bx, by, bz) in zip(here, there, strict=True):
+        dx, dy, dz = ax - bx, ay - by, az - bz
+        d.append(math.sqrt((dx * dx + dy * dy) + dz * dz))
     return ((((d[0] + d[1]) + (d[2] + d[3])) + ((d[4] + d[5]) + (d[6] + d[7]))) + d[8]) / 9
 
 
