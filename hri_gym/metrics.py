@@ -29,8 +29,9 @@ from hri_gym.validation import check_d_safe, check_entities
 # 17; re-exported for code that imported them from here.
 __all__ = ["DEEP", "ENTITY_NAMES", "EpisodeSummary", "SafetyMetrics", "check_d_safe", "check_entities"]
 
-#: pose_region_distances' tables, in _pose_distance_kernel's order.
-_POSE_TABLES = (_SLOT_A, _SLOT_B, _SLOT_USED, _TRI_A, _TRI_B, _TRI_C, _TORSO_REGION)
+#: The three regions (DESIGN.md), unpacked for the step's dict displays, and their cost keys.
+_R0, _R1, _R2 = REGIONS
+_COST_KEYS = tuple(f"cost_{r}" for r in REGIONS)
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,7 @@ class SafetyMetrics:
         purpose (the env, every step: a new ``(E, 3)`` float64 array, kept as the next step's
         previous points), without copying and checking it again; ``human`` is checked."""
         pts = points
-        h = np.ascontiguousarray(human, dtype=float)
+        h = human if type(human) is np.ndarray and human.dtype == np.float64 else np.asarray(human, dtype=float)
         if h.shape != (N_JOINTS, 3):  # the compiled pass reads 9 joints
             raise ValueError(f"human must have shape ({N_JOINTS}, 3); got {h.shape}")
         prev, t_prev = self._prev_points, self._prev_time
@@ -132,7 +133,7 @@ class SafetyMetrics:
         # minimum, steps inside (and deep inside) and worst violation: one compiled pass
         # (_measure_reference is the plain version); it declines a pose with a lost joint.
         any_unsafe: bool | int = _measure(
-            pts, pts if prev is None else prev, moved, dt if moved else 1.0, h, *_POSE_TABLES, self._d_safe_arr, DEEP,
+            pts, pts if prev is None else prev, moved, dt if moved else 1.0, h, self._d_safe_arr, DEEP,
             per_entity, prev_dist, speed, closing, dist, unsafe, self._min, self._unsafe_steps, self._deep_steps,
             self._max_violation,
         )
@@ -152,20 +153,30 @@ class SafetyMetrics:
         self._steps += 1
         self._cost_steps += int(cost)
         self._collision_steps += int(collision)
-        entities = self.entities  # the rows are in its order (shapes checked above)
-        per_region = [dict(zip(REGIONS, row, strict=True)) for row in per_entity.tolist()]
-        closing_per_region = [dict(zip(REGIONS, row, strict=True)) for row in closing.tolist()]
+        return self._step_terms(per_entity, speed, closing, dist, unsafe, cost, bool(collision))
+
+    def _step_terms(
+        self, per_entity: np.ndarray, speed: np.ndarray, closing: np.ndarray, dist: np.ndarray, unsafe: np.ndarray,
+        cost: float, collision: bool,
+    ) -> dict[str, Any]:
+        """The step's ``info`` terms from the measured arrays (rows in the entities' order)."""
+        # Dict displays of the three regions: dict(zip(REGIONS, ...)) costs 4x as much, per
+        # step and entity.
+        entities = self.entities
+        d = dist.tolist()
+        u = unsafe.tolist()
         info: dict[str, Any] = {
-            "distance": dict(zip(REGIONS, dist.tolist(), strict=True)),
-            "distance_per_entity": dict(zip(entities, per_region, strict=True)),
+            "distance": {_R0: d[0], _R1: d[1], _R2: d[2]},
+            "distance_per_entity": dict(zip(entities, [{_R0: a, _R1: b, _R2: c} for a, b, c in per_entity.tolist()], strict=True)),
             "d_safe": self.d_safe.copy(),
             "cost": cost,
-            "collision": bool(collision),
+            "collision": collision,
             "entity_speed": dict(zip(entities, speed.tolist(), strict=True)),
-            "robot_closing_speed": dict(zip(entities, closing_per_region, strict=True)),
+            "robot_closing_speed": dict(zip(entities, [{_R0: a, _R1: b, _R2: c} for a, b, c in closing.tolist()], strict=True)),
+            _COST_KEYS[0]: u[0],
+            _COST_KEYS[1]: u[1],
+            _COST_KEYS[2]: u[2],
         }
-        for r, u in zip(REGIONS, unsafe.tolist(), strict=True):
-            info[f"cost_{r}"] = u
         return info
 
     def summary(self) -> EpisodeSummary:
@@ -215,19 +226,20 @@ def _measure_reference(
 
 @numba.njit(cache=True, nogil=True)
 def _measure(  # pragma: no cover - compiled; held to _measure_reference by the tests
-    pts, prev, moved, dt, human, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, d_safe, deep,
-    per_entity, prev_dist, speed, closing, dist, unsafe, minimum, unsafe_steps, deep_steps, max_violation,
+    pts, prev, moved, dt, human, d_safe, deep, per_entity, prev_dist, speed, closing, dist, unsafe, minimum,
+    unsafe_steps, deep_steps, max_violation,
 ):
     """One step of :meth:`SafetyMetrics.update`: the distances, the robot's own motion (zero
     where not ``moved``) and the episode bookkeeping; whether any region costs, or -1 (and
-    nothing written) for a pose with a non-finite joint."""
+    nothing written) for a pose with a non-finite joint. pose_region_distances' tables are
+    globals (compiled in as constants; each array argument costs ~0.1 us a call)."""
     for j in range(human.shape[0]):
         for c in range(3):
             if not math.isfinite(human[j, c]):
                 return -1
-    _pose_distance_kernel(pts, human, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, per_entity)
+    _pose_distance_kernel(pts, human, _SLOT_A, _SLOT_B, _SLOT_USED, _TRI_A, _TRI_B, _TRI_C, _TORSO_REGION, per_entity)
     if moved:
-        _pose_distance_kernel(prev, human, slot_a, slot_b, slot_used, tri_a, tri_b, tri_c, tri_region, prev_dist)
+        _pose_distance_kernel(prev, human, _SLOT_A, _SLOT_B, _SLOT_USED, _TRI_A, _TRI_B, _TRI_C, _TORSO_REGION, prev_dist)
     for e in range(pts.shape[0]):
         if moved:
             sx, sy, sz = pts[e, 0] - prev[e, 0], pts[e, 1] - prev[e, 1], pts[e, 2] - prev[e, 2]

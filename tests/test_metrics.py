@@ -49,7 +49,7 @@ def test_measure_matches_reference() -> None:
     """The compiled step (distances, the robot's own motion, bookkeeping) gives the numpy
     reference's numbers bit for bit: they are the benchmark's columns."""
     from hri_gym.constants import DEEP
-    from hri_gym.metrics import _POSE_TABLES, _measure, _measure_reference
+    from hri_gym.metrics import _measure, _measure_reference
 
     rng = np.random.default_rng(6)
     d_safe = np.array([0.3, 0.2, 0.0])
@@ -65,7 +65,7 @@ def test_measure_matches_reference() -> None:
         out = [np.empty((n, 3)), np.empty(n), np.empty((n, 3)), np.empty(3), np.empty(3)]
         prev_in = prev if moved else pts
         any_unsafe = _measure(
-            pts, prev_in, moved, dt if moved else 1.0, human, *_POSE_TABLES, d_safe, DEEP, out[0], np.empty((n, 3)),
+            pts, prev_in, moved, dt if moved else 1.0, human, d_safe, DEEP, out[0], np.empty((n, 3)),
             out[1], out[2], out[3], out[4], *state_a,
         )
         expected = _measure_reference(pts, prev_in, 0.0, dt, moved, human, d_safe, DEEP, *state_b)
@@ -92,14 +92,14 @@ def test_update_rejects_inputs_of_the_wrong_shape_and_keeps_its_state() -> None:
 
 def test_measure_declines_a_pose_with_a_lost_joint() -> None:
     from hri_gym.constants import DEEP
-    from hri_gym.metrics import _POSE_TABLES, _measure
+    from hri_gym.metrics import _measure
 
     human = STANDING.copy()
     human[2] = np.nan
     state = [np.full(3, np.inf), np.zeros(3, dtype=int), np.zeros(3, dtype=int), np.zeros(3)]
     pts = np.zeros((1, 3))
     out = [np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros((1, 3)), np.zeros(3), np.zeros(3)]
-    assert _measure(pts, pts, False, 1.0, human, *_POSE_TABLES, np.full(3, 0.3), DEEP, *out, *state) == -1
+    assert _measure(pts, pts, False, 1.0, human, np.full(3, 0.3), DEEP, *out, *state) == -1
     assert np.isinf(state[0]).all() and not any(o.any() for o in out)  # nothing written
     metrics = SafetyMetrics(entities=("ee",), d_safe=DEFAULT_D_SAFE)
     info = metrics.update(pts, human, collision=False, time=0.0)  # the update falls back: head missing

@@ -213,7 +213,16 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         self._ctrl_view = d.ctrl
         self._q_arm, self._qd_arm = d.qpos[self._arm], d.qvel[self._arm]
         self._ee_xmat = d.site_xmat[self._ee_site]
+        # Every step reads these (an MjData attribute makes a new array object each time).
+        self._qpos, self._qvel, self._site_xpos, self._xpos = d.qpos, d.qvel, d.site_xpos, d.xpos
+        self._ee_xpos = d.site_xpos[self._ee_site]
         self._fused_args = self._fused_arguments() if native.available() else None
+
+    def _ensure_bound(self) -> None:
+        """Bind the views again where ``self.data`` is another (a deep copy: its views were copied
+        as arrays of their own)."""
+        if self.data._address != self._data_address:
+            self._bind_data()
 
     def _set_spaces(self) -> None:
         if self.action_mode == "ee_velocity":
@@ -225,6 +234,7 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         self.action_space = gym.spaces.Box(low.astype(np.float32), -low.astype(np.float32))
         n_obs = 7 + 7 + 3 + 3 + self._task_observation_size() + N_JOINTS * 3 + N_JOINTS + 1
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float64)
+        self._clipped_space: gym.spaces.Space[Any] | None = None  # step() bounds actions by its float64 copy
 
     # -- state accessors ------------------------------------------------------------------------
 
@@ -250,6 +260,7 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        self._ensure_bound()
         self.human.reset(int(self.np_random.integers(2**31 - 1)))
         mujoco.mj_resetData(self.model, self.data)
         q0 = self._initial_configuration()
@@ -263,7 +274,6 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         self._body_frame = -1
         self._body_clock_ok = True
         self._body_held = False
-        self._observed_part: tuple[Any, np.ndarray] = (None, np.zeros(0))
         self._contacts: list[tuple[str, str, float]] = []
         self._update_human(0.0)
         mujoco.mj_forward(self.model, self.data)
@@ -287,11 +297,12 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
                 f"action contains NaN or infinite values: {act!r}; the robot was not moved "
                 "(check the policy's output)"
             )
-        if self.data._address != self._data_address:
-            self._bind_data()
+        self._ensure_bound()
         space = self.action_space
-        assert isinstance(space, gym.spaces.Box)
-        act = np.minimum(np.maximum(act, space.low), space.high)  # np.clip, without its overhead
+        if space is not self._clipped_space:  # the bounds in float64 once: a float32 clip costs 2x
+            assert isinstance(space, gym.spaces.Box)
+            self._clipped_space, self._action_low, self._action_high = space, space.low.astype(float), space.high.astype(float)
+        act = np.minimum(np.maximum(act, self._action_low), self._action_high)  # np.clip, without its overhead
         self._apply_gripper(act)
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision, contacts = self._step_ticks(motion)
@@ -438,21 +449,12 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
 
     def _observation(self) -> np.ndarray:
         """The observation in one compiled call (:meth:`_observation_reference` is the plain version)."""
-        d = self.data
-        return kernels.observation(
-            d.qpos, self._qpos_idx, d.qvel, self._qvel_idx, d.site_xpos[self._ee_site],
-            np.asarray(self.current_target(), dtype=float), np.asarray(self._task_observation(), dtype=float),
-            self._person_observation(), d.time - self._observed.time,
-        )
-
-    def _person_observation(self) -> np.ndarray:
-        """The camera frame's part of the observation: ``(27,)`` positions (0 where a joint is
-        invalid) then ``(9,)`` valid flags; made once per camera frame (poses are immutable)."""
         seen = self._observed
-        if self._observed_part[0] is not seen:
-            person = np.concatenate((np.where(seen.valid[:, None], seen.positions, 0.0).ravel(), seen.valid))
-            self._observed_part = (seen, person)
-        return self._observed_part[1]
+        return kernels.observation(
+            self._qpos, self._qpos_idx, self._qvel, self._qvel_idx, self._ee_xpos,
+            np.asarray(self.current_target(), dtype=float), np.asarray(self._task_observation(), dtype=float),
+            seen.positions, seen.valid, self.data.time - seen.time,
+        )
 
     def _observation_reference(self) -> np.ndarray:
         """:meth:`_observation` in numpy."""
@@ -473,26 +475,26 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         )
 
     def _info(self, task_info: dict[str, Any], collision: bool) -> dict[str, Any]:
-        self._human_positions = self.human.positions_at(self.data.time)
+        t = self.data.time
+        # take(), not a fancy index: one on MjData's arrays costs ~2 us, take() ~0.4. Either
+        # way a new (E, 3) array, which the metrics keep as the next step's previous points.
         if self._entity_bodies.size:
             points = np.concatenate(
-                (self.data.site_xpos[self._entity_sites], self.data.xpos[self._entity_bodies])
-            )[self._entity_order]
+                (self._site_xpos.take(self._entity_sites, axis=0), self._xpos.take(self._entity_bodies, axis=0))
+            ).take(self._entity_order, axis=0)
         else:  # sites only, in the entities' order
-            points = self.data.site_xpos[self._entity_sites]
-        # The fancy index (and the concatenation) made a new (E, 3) array: the metrics keep it.
-        step = self.metrics.update_owned(points, self._human_positions, collision=collision, time=self.time)
-        info: dict[str, Any] = {
-            "time": self.time,
-            **step,
+            points = self._site_xpos.take(self._entity_sites, axis=0)
+        seen = self._observed
+        return {
+            "time": t,
+            **self.metrics.update_owned(points, self.human.positions_at(t), collision=collision, time=t),
             "contacts": list(self._contacts),
-            "ee_position": self.ee_position,
+            "ee_position": self._ee_xpos.copy(),
             "target": self.current_target().copy(),
-            "human_observed_time": self._observed.time,
-            "camera_covered": self._observed.camera_covered,
+            "human_observed_time": seen.time,
+            "camera_covered": seen.camera_covered,
             **task_info,
         }
-        return info
 
     # -- user hooks -----------------------------------------------------------------------------
 

@@ -183,13 +183,14 @@ def keyframes(  # pragma: no cover - compiled; held to HumanBody.set_keyframes_r
 
 @numba.njit(cache=True, nogil=True)
 def observation(  # pragma: no cover - compiled; held to HRIEnv._observation_reference by the tests
-    qpos, qpos_idx, qvel, qvel_idx, ee, target, task, person, age
+    qpos, qpos_idx, qvel, qvel_idx, ee, target, task, seen, valid, age
 ):
     """The observation vector (``HRIEnv`` docs the layout): the arm's joint positions and
     velocities, the end-effector and the target relative to it, the task's own terms, the
-    person's camera frame (positions then valid flags) and its age."""
-    n_q, n_v, n_t, n_p = qpos_idx.shape[0], qvel_idx.shape[0], task.shape[0], person.shape[0]
-    out = np.empty(n_q + n_v + 6 + n_t + n_p + 1)
+    person's camera frame (``seen`` ``(J, 3)`` positions, 0 where ``valid`` is False, then
+    the ``(J,)`` valid flags) and its age."""
+    n_q, n_v, n_t, n_j = qpos_idx.shape[0], qvel_idx.shape[0], task.shape[0], seen.shape[0]
+    out = np.empty(n_q + n_v + 6 + n_t + 4 * n_j + 1)
     for i in range(n_q):
         out[i] = qpos[qpos_idx[i]]
     k = n_q
@@ -203,9 +204,11 @@ def observation(  # pragma: no cover - compiled; held to HRIEnv._observation_ref
     for i in range(n_t):
         out[k + i] = task[i]
     k += n_t
-    for i in range(n_p):
-        out[k + i] = person[i]
-    out[k + n_p] = age
+    for j in range(n_j):
+        for c in range(3):
+            out[k + 3 * j + c] = seen[j, c] if valid[j] else 0.0
+        out[k + 3 * n_j + j] = 1.0 if valid[j] else 0.0
+    out[k + 4 * n_j] = age
     return out
 
 

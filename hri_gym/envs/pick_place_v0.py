@@ -179,7 +179,7 @@ class PickPlaceEnv(HRIEnv):
 
     def _attitude_goal(self) -> np.ndarray:
         # The attitude follows the gripper around the base (see gripper_rotation).
-        return gripper_rotation(self.data.site_xpos[self._ee_site], out=self._rot_goal)
+        return gripper_rotation(self._ee_xpos, out=self._rot_goal)
 
     def _apply_gripper(self, action: np.ndarray) -> None:
         self.data.ctrl[self._gripper_act] = 0.5 * FINGER_OPEN * (1.0 - action[-1])
@@ -245,7 +245,7 @@ class PickPlaceEnv(HRIEnv):
         # Progress towards the current target, both distances to the same (possibly just
         # switched) target: a potential-based shaping, so a drop that ends the episode early
         # gains nothing (a per-step cost would reward ending it), and the drop itself costs.
-        ee = self.data.site_xpos[self._ee_site]
+        ee = self._ee_xpos
         before = float(np.linalg.norm(target - self._ee_before))
         reward += self.progress_gain * (before - float(np.linalg.norm(target - ee)))
         self._ee_before = ee.copy()
@@ -260,7 +260,7 @@ class PickPlaceEnv(HRIEnv):
             "cube_position": cube,
             "destination": self.destination.copy(),
             "cube_dropped": self._dropped,
-            "target_error": float(np.linalg.norm(target - self.data.site_xpos[self._ee_site])),
+            "target_error": float(np.linalg.norm(target - self._ee_xpos)),
         }
         return reward, self._dropped, info
 

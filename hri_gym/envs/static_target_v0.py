@@ -13,6 +13,10 @@ from hri_gym.envs.base import HRIEnv
 from hri_gym.envs.scene import build_scene
 from hri_gym.validation import finite_vector
 
+#: The task's (empty) observation terms: one read-only array, not a new one each step.
+_NO_TERMS = np.zeros(0)
+_NO_TERMS.flags.writeable = False
+
 
 class StaticTargetEnv(HRIEnv):
     """Hold the end-effector at a fixed target (thesis experiments 1-3, sections 6.3.1-6.3.3).
@@ -88,12 +92,12 @@ class StaticTargetEnv(HRIEnv):
         return 0
 
     def _task_observation(self) -> np.ndarray:
-        return np.zeros(0)
+        return _NO_TERMS
 
     def _task_reset(self) -> None:
         pass
 
     def _task_update(self) -> tuple[float, bool, dict[str, Any]]:
-        e = self.target - self.data.site_xpos[self._ee_site]
+        e = self.target - self._ee_xpos
         error = math.sqrt(e.dot(e))  # np.linalg.norm's own arithmetic, without its overhead
         return -error, False, {"target_error": error}
