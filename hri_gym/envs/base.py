@@ -233,6 +233,7 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
             low = np.concatenate([low, -np.ones(self.n_extra_actions)])
         self.action_space = gym.spaces.Box(low.astype(np.float32), -low.astype(np.float32))
         n_obs = 7 + 7 + 3 + 3 + self._task_observation_size() + N_JOINTS * 3 + N_JOINTS + 1
+        self._observation_size = n_obs
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float64)
         self._clipped_space: gym.spaces.Space[Any] | None = None  # step() bounds actions by its float64 copy
 
@@ -450,11 +451,20 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
     def _observation(self) -> np.ndarray:
         """The observation in one compiled call (:meth:`_observation_reference` is the plain version)."""
         seen = self._observed
-        return kernels.observation(
+        # The new array made here, not in the compiled call (numba's boxing of an array it
+        # made costs a Python call to numba's unpickler, each time).
+        obs = np.empty(self._observation_size)
+        task = np.asarray(self._task_observation(), dtype=float)
+        if not kernels.observation(
             self._qpos, self._qpos_idx, self._qvel, self._qvel_idx, self._ee_xpos,
-            np.asarray(self.current_target(), dtype=float), np.asarray(self._task_observation(), dtype=float),
-            seen.positions, seen.valid, self.data.time - seen.time,
-        )
+            np.asarray(self.current_target(), dtype=float), task, seen.positions, seen.valid,
+            self.data.time - seen.time, obs,
+        ):
+            raise RuntimeError(
+                f"the task's observation terms have {task.shape} values, not the "
+                f"{self._task_observation_size()} of _task_observation_size(): make the two agree"
+            )
+        return obs
 
     def _observation_reference(self) -> np.ndarray:
         """:meth:`_observation` in numpy."""

@@ -73,11 +73,15 @@ class FusedLoop:
         goal = self._attitude_goal() if cartesian else self._ee_rot0
         # A held last frame blends at weight 0 whatever the clock says (key rate 0: frame 0).
         key_frame, key_rate = (0, 0.0) if self._body_held else (self._body_frame, self.human.rate_hz)
+        # The camera frame matters in the ticks only to a tick controller (without one, the
+        # step's end takes the latest): rate 0 and frame 0 and the kernel never stops for one.
+        seen_frame, seen_rate = 0, 0.0
         if self.tick_controller is not None:
+            seen_frame, seen_rate = self._human_frame_index, self.human.rate_hz
             # The controller's state may hold the last command: the kernel writes a new one.
             self._qd_cmd = self._qd_cmd.copy()
         args = (
-            *mj, key_frame, key_rate, self._human_frame_index, self.human.rate_hz,
+            *mj, key_frame, key_rate, seen_frame, seen_rate,
             *b.keyframe_arrays, *body, cartesian, motion, self._ee_site, self._ee_xmat, goal,
             self.orientation_gain, *scratch, self._qd_nominal, self._qd_cmd, self._qd_max, self._dqd_max,
             self._ctrl_view, self._robot_geoms, self._human_geoms,
@@ -119,6 +123,8 @@ class FusedLoop:
         the clock)."""
         if self._set_body_keys(t) is None or not self._body_clock_ok:
             return False
-        if int(t * self.human.rate_hz + 1e-9) != self._human_frame_index:
+        # A new camera frame for the tick controller (without one, the step's end reads the
+        # latest: a source's frame depends on the time it is asked for, not on the asking).
+        if self.tick_controller is not None and int(t * self.human.rate_hz + 1e-9) != self._human_frame_index:
             self._refresh_observed_human()
         return self._body_held or self._body_frame == int(max(t, 0.0) * self.human.rate_hz)

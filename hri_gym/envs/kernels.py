@@ -183,14 +183,16 @@ def keyframes(  # pragma: no cover - compiled; held to HumanBody.set_keyframes_r
 
 @numba.njit(cache=True, nogil=True)
 def observation(  # pragma: no cover - compiled; held to HRIEnv._observation_reference by the tests
-    qpos, qpos_idx, qvel, qvel_idx, ee, target, task, seen, valid, age
+    qpos, qpos_idx, qvel, qvel_idx, ee, target, task, seen, valid, age, out
 ):
     """The observation vector (``HRIEnv`` docs the layout): the arm's joint positions and
     velocities, the end-effector and the target relative to it, the task's own terms, the
     person's camera frame (``seen`` ``(J, 3)`` positions, 0 where ``valid`` is False, then
-    the ``(J,)`` valid flags) and its age."""
+    the ``(J,)`` valid flags) and its age, into ``out``: False, with nothing written, where
+    ``out`` is not ``n_q + n_v + 6 + n_t + 4 J + 1`` long."""
     n_q, n_v, n_t, n_j = qpos_idx.shape[0], qvel_idx.shape[0], task.shape[0], seen.shape[0]
-    out = np.empty(n_q + n_v + 6 + n_t + 4 * n_j + 1)
+    if out.shape[0] != n_q + n_v + 6 + n_t + 4 * n_j + 1 or valid.shape[0] != n_j:
+        return False
     for i in range(n_q):
         out[i] = qpos[qpos_idx[i]]
     k = n_q
@@ -209,7 +211,7 @@ def observation(  # pragma: no cover - compiled; held to HRIEnv._observation_ref
             out[k + 3 * j + c] = seen[j, c] if valid[j] else 0.0
         out[k + 3 * n_j + j] = 1.0 if valid[j] else 0.0
     out[k + 4 * n_j] = age
-    return out
+    return True
 
 
 # -- the fused control tick ------------------------------------------------------------------
@@ -235,8 +237,8 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
 
     Returns ``(ticks done, why)``, why one of ``TICKS_*``. It stops before a tick at which the
     person's key frame (``key_frame`` at ``key_rate``) or camera frame (``seen_frame`` at
-    ``seen_rate``) would change, leaving that tick undone, and after a tick with a
-    robot-human contact.
+    ``seen_rate``; rate 0 and frame 0: never) would change, leaving that tick undone, and
+    after a tick with a robot-human contact.
     """
     for i in range(n):
         if not tick_command(

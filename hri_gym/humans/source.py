@@ -191,7 +191,11 @@ class ArrayHuman(HumanSource):
         t = float(t)
         if not math.isfinite(t):  # the compiled index would be garbage, not an error
             raise ValueError(f"t must be a finite time (s); got {t!r}")
-        return _blend_frames(self._truth, t, self.rate_hz, self.loop)
+        # The new array made here, not in the compiled call (numba's boxing of an array it
+        # made costs a Python call to numba's unpickler, each time).
+        out = np.empty((self._truth.shape[1], 3))
+        _blend_frames(self._truth, t, self.rate_hz, self.loop, out)
+        return out
 
     def positions_at_reference(self, t: float) -> np.ndarray:
         """:meth:`positions_at` in numpy."""
@@ -222,9 +226,9 @@ class ArrayHuman(HumanSource):
 
 
 @numba.njit(cache=True, nogil=True)
-def _blend_frames(frames, t, rate_hz, loop):  # pragma: no cover - compiled; ArrayHuman.positions_at_reference
+def _blend_frames(frames, t, rate_hz, loop, out):  # pragma: no cover - compiled; ArrayHuman.positions_at_reference
     """The ``(9, 3)`` pose at ``t`` (s) between the two ``(T, 9, 3)`` frames around it, held at
-    the ends (or wrapped, with ``loop``): ``a + w (b - a)``."""
+    the ends (or wrapped, with ``loop``): ``a + w (b - a)``, into ``out``."""
     s = max(t, 0.0) * rate_hz
     k = int(s)
     w = s - k
@@ -233,9 +237,7 @@ def _blend_frames(frames, t, rate_hz, loop):  # pragma: no cover - compiled; Arr
         i, j = k % n, (k + 1) % n
     else:
         i, j = min(max(k, 0), n - 1), min(max(k + 1, 0), n - 1)
-    out = np.empty((frames.shape[1], 3))
     for p in range(frames.shape[1]):
         for c in range(3):
             a = frames[i, p, c]
             out[p, c] = a + w * (frames[j, p, c] - a)
-    return out
