@@ -308,8 +308,6 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision, contacts = self._step_ticks(motion)
         self._contacts = contacts
-        # mj_step leaves the kinematics one integration behind; bring them up to date once.
-        mujoco.mj_kinematics(self.model, self.data)
         self._refresh_observed_human()
         reward, terminated, task_info = self._task_update()
         info = self._info(task_info, collision=collision)
@@ -318,7 +316,8 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
     # -- the control loop -----------------------------------------------------------------------
 
     def _step_ticks(self, motion: np.ndarray) -> tuple[bool, list[tuple[str, str, float]]]:
-        """The step's control ticks, fused where they can be, else plain: whether the robot
+        """The step's control ticks, fused where they can be, else plain, then the kinematics
+        brought up to date (``mj_step`` leaves them one integration behind): whether the robot
         touched the person, and the contacts of the last tick that did."""
         collision = False
         contacts: list[tuple[str, str, float]] = []
@@ -328,12 +327,15 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         fused = self.fused_ticks and self._fused_args is not None and (self.tick_controller is None or compiled)
         if fused and self.action_mode == "ee_velocity" and not self.attitude_goal_per_step:
             fused = False
-        done, prepared = 0, False
+        done, prepared, settled = 0, False, False
         try:
             while done < self.n_substeps:
                 if fused:
+                    # The kernel settles the kinematics after the step's last tick (not with a
+                    # tick controller: its kernel does not).
                     ticks, why = self._run_ticks(motion, self.n_substeps - done)
                     done += ticks
+                    settled = why == kernels.TICKS_DONE and self.tick_controller is None
                     if why == kernels.TICKS_CONTACT:
                         collision = True
                         contacts = self._human_contacts()
@@ -358,6 +360,8 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         finally:  # the compiled ticks' report and counts handed over, whatever happened
             if finish is not None:
                 finish()
+        if not settled:
+            mujoco.mj_kinematics(self.model, self.data)
         return collision, contacts
 
     def _control_tick(self, motion: np.ndarray) -> bool:

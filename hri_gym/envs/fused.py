@@ -11,6 +11,10 @@ import numpy as np
 from hri_gym.constants import N_ARM
 from hri_gym.envs import kernels, native
 
+#: No key frames for the kernel to set up (read-only, as a source's frames are: one compiled type).
+_NO_FRAMES = np.zeros((0, 9, 3))
+_NO_FRAMES.setflags(write=False)
+
 
 class FusedLoop:
     """:class:`~hri_gym.envs.base.HRIEnv`'s fused-loop methods (a mixin: they read the env's
@@ -56,6 +60,8 @@ class FusedLoop:
         assert fields is not None
         self._pair = np.zeros(2, dtype=np.int32)
         self._qd_nominal = np.zeros(N_ARM)
+        self._key_out = np.zeros(1, dtype=np.int64)  # the key frame the kernel set up last
+        self._advance_args: tuple[Any, ...] | None = None  # HumanBody.advance_arguments, once set up
         return (
             self.model._address, d._address, time, ncon, contact, fields.contact_geom, fields.contact_size,
             self._pair,
@@ -63,7 +69,9 @@ class FusedLoop:
 
     def _run_ticks(self, motion: np.ndarray, n: int) -> tuple[int, int]:
         """Up to ``n`` ticks of :meth:`_control_tick` (no tick controller) in one compiled call
-        (:func:`kernels.run_ticks`, which says when it returns early and why)."""
+        (:func:`kernels.run_ticks`, which says when it returns early and why). ``n`` is the rest
+        of the step: without a tick controller, all ``n`` done (``TICKS_DONE``), the kernel
+        brings the kinematics up to date, as the step's end does."""
         assert self._fused_args is not None
         mj, body, scratch = self._fused_args
         if not self._body_clock_ok or self._body_frame < 0:
@@ -88,8 +96,19 @@ class FusedLoop:
         )
         if self.tick_controller is not None:
             ticks, why = self.compiled_tick.run(n, self.data, self._observed, args)
-        else:
-            ticks, why = kernels.run_ticks(n, *args)
+            return int(ticks), int(why)
+        # Key frames of ArrayHuman's rule the kernel sets up itself (not past the end of a clip,
+        # which the hold in Python handles): no return to Python at each of the person's frames.
+        frames, loop, advance = _NO_FRAMES, False, False
+        table = None if self._body_held else self.human.keyframe_table()
+        if table is not None and table[1] == key_rate:
+            (frames, _, loop), advance = table, True
+        if self._advance_args is None:  # the body's arrays, set up by its first set_keyframes
+            self._advance_args = self.body.advance_arguments(self.model)
+            assert self._advance_args is not None, "the fused tick runs after the first key frames"
+        ticks, why = kernels.run_ticks(n, *args, frames, loop, self._key_out, *self._advance_args, True)
+        if advance:
+            self._body_frame = int(self._key_out[0])
         return int(ticks), int(why)
 
     def _set_body_keys(self, t: float) -> float | None:

@@ -229,6 +229,8 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
     pos_a, pos_d, quat_a, quat_d, mocap_pos, mocap_quat, first, torso,
     cartesian, motion, site, site_xmat, goal, gain, jacp, jacr, jac, rot_err, twist, jjt, damping_eye, sol,
     qd_nominal, previous, qd_max, dqd_max, ctrl, robot_geoms, human_geoms,
+    frames, loop, key_out, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders, spine, seg_radius,
+    min_half, half_depth, torso_mat, size_a, geom_size, geom_rbound, geom_aabb, g0, torso_geom, settle,
 ):
     """Up to ``n`` control ticks of ``HRIEnv._control_tick`` without a tick controller, in
     one call: the body blend, the Cartesian resolve (``cartesian``; else ``motion`` is the
@@ -238,9 +240,21 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
     Returns ``(ticks done, why)``, why one of ``TICKS_*``. It stops before a tick at which the
     person's key frame (``key_frame`` at ``key_rate``) or camera frame (``seen_frame`` at
     ``seen_rate``; rate 0 and frame 0: never) would change, leaving that tick undone, and
-    after a tick with a robot-human contact.
+    after a tick with a robot-human contact. With ``frames`` (the source's ``(T, 9, 3)``
+    key frames, :meth:`~hri_gym.humans.HumanSource.keyframe_table`; none: ``(0, 9, 3)``) it
+    sets a new key frame up itself (:func:`advance_keyframe`, the rest of the arguments)
+    where there is one after it, and leaves the last one set up in ``key_out[0]``. With
+    ``settle``, all ``n`` ticks done, it brings the kinematics up to date (``mj_kinematics``:
+    ``mj_step`` leaves them one integration behind), as the env does at the end of a step.
     """
     for i in range(n):
+        if frames.shape[0]:
+            key_frame = advance_keyframe(
+                time[0], key_frame, key_rate, frames, loop, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends,
+                shoulders, spine, seg_radius, min_half, half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d,
+                geom_size, geom_rbound, geom_aabb, g0, torso_geom,
+            )
+            key_out[0] = key_frame
         if not tick_command(
             m_ptr, d_ptr, time, key_frame, key_rate, seen_frame, seen_rate, pos_a, pos_d, quat_a, quat_d,
             mocap_pos, mocap_quat, first, torso, cartesian, motion, site, site_xmat, goal, gain, jacp, jacr, jac,
@@ -252,7 +266,29 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
             ctrl, robot_geoms, human_geoms,
         ):
             return i + 1, TICKS_CONTACT
+    if settle:
+        native.mj_kinematics(m_ptr, d_ptr)
     return n, TICKS_DONE
+
+
+@numba.njit(cache=True)
+def advance_keyframe(  # pragma: no cover - compiled; ArrayHuman.keyframes then HumanBody.set_keyframes
+    t, key_frame, key_rate, frames, loop, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders, spine,
+    seg_radius, min_half, half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d, geom_size, geom_rbound,
+    geom_aabb, g0, torso_geom,
+):
+    """The key frame at ``t``: where it is not ``key_frame`` and its next frame is in
+    ``frames`` (or they ``loop``), ``ArrayHuman.keyframes(t)``'s two frames set up by
+    :func:`keyframes` (what ``HRIEnv`` does at the frame in Python); else ``key_frame``
+    unchanged (the end of a clip: the env holds the last frame in Python)."""
+    k = int(max(t, 0.0) * key_rate)
+    n = frames.shape[0]
+    if k == key_frame or not (loop or k + 1 < n):
+        return key_frame
+    keyframes(frames[k % n], frames[(k + 1) % n], last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders,
+              spine, seg_radius, min_half, half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d, geom_size,
+              geom_rbound, geom_aabb, g0, torso_geom)
+    return k
 
 
 @numba.njit(cache=True)

@@ -169,6 +169,9 @@ class PerceivedHuman(HumanSource):
     def keyframes(self, t: float) -> tuple[int, np.ndarray, np.ndarray, float] | None:
         return self.source.keyframes(t)
 
+    def keyframe_table(self) -> tuple[np.ndarray, float, bool] | None:
+        return self.source.keyframe_table()
+
     def _rng(self, k: int) -> np.random.Generator:
         # Keyed on the frame, so effects do not depend on how often observe() is called.
         return np.random.default_rng([self._seed & 0xFFFFFFFF, 0x5EED, k])

@@ -68,6 +68,15 @@ class HumanSource(ABC):
         """
         return None
 
+    def keyframe_table(self) -> tuple[np.ndarray, float, bool] | None:
+        """``(frames, rate_hz, loop)`` where :meth:`keyframes` is :class:`ArrayHuman`'s rule
+        over ``(T, 9, 3)`` frames (``k = int(max(t, 0) * rate_hz)``, frames ``k`` and ``k + 1``,
+        modulo ``T`` when they ``loop``, held at the last without), else None.
+
+        Lets the simulation set the next key frame up in compiled code.
+        """
+        return None
+
     def close(self) -> None:  # noqa: B027 - optional hook, most sources hold nothing
         """Release devices or files (live sources)."""
 
@@ -185,6 +194,11 @@ class ArrayHuman(HumanSource):
         if k + 1 < n:
             return k, self._truth[k], self._truth[k + 1], s - k
         return n - 1, self._truth[n - 1], self._truth[n - 1], 0.0
+
+    def keyframe_table(self) -> tuple[np.ndarray, float, bool] | None:
+        if type(self).keyframes is not ArrayHuman.keyframes:  # a subclass with a rule of its own
+            return None
+        return self._truth, self.rate_hz, self.loop
 
     def positions_at(self, t: float) -> np.ndarray:
         # One compiled call (the env asks at every step); positions_at_reference is the numpy.
