@@ -106,7 +106,7 @@ class FusedLoop:
         if self._advance_args is None:  # the body's arrays, set up by its first set_keyframes
             self._advance_args = self.body.advance_arguments(self.model)
             assert self._advance_args is not None, "the fused tick runs after the first key frames"
-        ticks, why = kernels.run_ticks(n, *args, frames, loop, self._key_out, *self._advance_args, True)
+        ticks, why = kernels.run_ticks(n, *args, frames, loop, self._key_out, *self._advance_args, True)  # type: ignore[call-arg]  # numba dispatcher
         if advance:
             self._body_frame = int(self._key_out[0])
         return int(ticks), int(why)
