@@ -3,6 +3,7 @@ bit for bit what the plain Python tick gives, and says when it cannot run."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -13,6 +14,7 @@ import pytest
 import hri_gym  # noqa: F401
 from hri_gym.envs import native
 from hri_gym.envs.static_target_v0 import StaticTargetEnv
+from hri_gym.humans.perception import PerceivedHuman, PerceptionModel
 from hri_gym.humans.source import ArrayHuman
 from tests.people import walking_person
 from tests.plain_ticks import count_plain_ticks
@@ -204,3 +206,65 @@ def test_without_the_native_library_the_env_runs_the_plain_code(monkeypatch: pyt
         runs[available] = _rollout(env, True, 40)
     _same(runs[True], runs[False])
     assert runs[False]["python_ticks"] == runs[False]["ticks"]
+
+
+def _calls(env: Any, name: str) -> Callable[[], int]:
+    base, method, count = env.unwrapped, getattr(env.unwrapped, name), [0]
+
+    def counted(*args: Any) -> Any:
+        count[0] += 1
+        return method(*args)
+
+    setattr(base, name, counted)
+    return lambda: count[0]
+
+
+@pytest.mark.parametrize("perceived", [False, True])
+def test_the_fused_ticks_set_the_persons_frames_up_themselves(perceived: bool) -> None:
+    # A person walking past (no contact), seen through a camera with latency and noise or
+    # not: one compiled call per step, none of the person's 30 Hz frames set up in Python,
+    # and the plain tick's numbers to the bit.
+    perception = PerceptionModel(noise_std=0.01, latency=0.05, drop_rate=0.1) if perceived else None
+    runs = []
+    for fused in (True, False):
+        env = StaticTargetEnv(human=ArrayHuman(walking_person(2.0, 1.0, 3.0)), perception=perception)
+        calls, prepares = _calls(env, "_run_ticks"), _calls(env, "_prepare_fused_tick")
+        runs.append(_rollout(env, fused, 60))
+        if fused:
+            assert calls() == 60 and prepares() == 0
+            assert runs[-1]["python_ticks"] == 0
+    _same(*runs)
+
+
+def test_a_source_with_its_own_key_frame_rule_has_no_table() -> None:
+    clip = walking_person(2.0, 1.0, 1.0)
+    frames, rate, loop = ArrayHuman(clip, rate_hz=25.0, loop=True).keyframe_table()  # type: ignore[misc]
+    np.testing.assert_array_equal(frames, ArrayHuman(clip).frames)
+    assert (rate, loop) == (25.0, True)
+    assert _Stall(clip).keyframe_table() is None and _ShiftedClock(clip).keyframe_table() is None
+    assert PerceivedHuman(_Stall(clip), PerceptionModel()).keyframe_table() is None
+    assert PerceivedHuman(ArrayHuman(clip), PerceptionModel()).keyframe_table() is not None
+
+
+def test_a_deep_copy_resets_its_own_data() -> None:
+    import copy
+
+    env = StaticTargetEnv(human=_walk_into_robot())
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.full(3, 0.1))
+    twin = copy.deepcopy(env)
+    before = env.data.qpos.copy()
+    obs, info = twin.reset(seed=1)
+    np.testing.assert_array_equal(env.data.qpos, before)  # the original was not reset
+    np.testing.assert_array_equal(info["ee_position"], twin.data.site_xpos[twin._ee_site])
+    np.testing.assert_array_equal(obs[:7], twin.data.qpos[:7])
+
+
+def test_a_task_whose_terms_disagree_with_its_size_gets_a_clear_error() -> None:
+    class _Wrong(StaticTargetEnv):
+        def _task_observation(self) -> np.ndarray:
+            return np.zeros(2)  # _task_observation_size() says 0
+
+    with pytest.raises(RuntimeError, match="_task_observation_size"):
+        _Wrong().reset(seed=0)
