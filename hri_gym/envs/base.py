@@ -235,7 +235,7 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         n_obs = 7 + 7 + 3 + 3 + self._task_observation_size() + N_JOINTS * 3 + N_JOINTS + 1
         self._observation_size = n_obs
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float64)
-        self._clipped_space: gym.spaces.Space[Any] | None = None  # step() bounds actions by its float64 copy
+        self._clipped_space: gym.spaces.Space[Any] | None = None  # _bounded_action's bounds are its
 
     # -- state accessors ------------------------------------------------------------------------
 
@@ -285,25 +285,8 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         return self._observation(), info
 
     def step(self, action: npt.ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if np.iscomplexobj(action):  # float() would silently drop the imaginary part
-            raise ValueError(
-                f"action must be real numbers; got the complex {np.asarray(action)!r}; the robot "
-                "was not moved (check the policy's output)"
-            )
-        act = np.asarray(action, dtype=float)
-        if act.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}; got {act.shape}")
-        if not all_finite(act):
-            raise ValueError(
-                f"action contains NaN or infinite values: {act!r}; the robot was not moved "
-                "(check the policy's output)"
-            )
+        act = self._bounded_action(action)
         self._ensure_bound()
-        space = self.action_space
-        if space is not self._clipped_space:  # the bounds in float64 once: a float32 clip costs 2x
-            assert isinstance(space, gym.spaces.Box)
-            self._clipped_space, self._action_low, self._action_high = space, space.low.astype(float), space.high.astype(float)
-        act = np.minimum(np.maximum(act, self._action_low), self._action_high)  # np.clip, without its overhead
         self._apply_gripper(act)
         motion = act[: act.shape[0] - self.n_extra_actions]
         collision, contacts = self._step_ticks(motion)
@@ -312,6 +295,30 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         reward, terminated, task_info = self._task_update()
         info = self._info(task_info, collision=collision)
         return self._observation(), reward, terminated, False, info
+
+    def _bounded_action(self, action: npt.ArrayLike) -> np.ndarray:
+        """``action`` as a new float64 array within the action space's bounds, or ValueError
+        naming what is wrong (the robot not moved)."""
+        if np.iscomplexobj(action):  # float() would silently drop the imaginary part
+            raise ValueError(
+                f"action must be real numbers; got the complex {np.asarray(action)!r}; the robot "
+                "was not moved (check the policy's output)"
+            )
+        act = np.asarray(action, dtype=float)
+        space = self.action_space
+        if act.shape != space.shape:
+            raise ValueError(f"action must have shape {space.shape}; got {act.shape}")
+        if space is not self._clipped_space:  # its bounds in float64, once
+            assert isinstance(space, gym.spaces.Box)
+            self._clipped_space, self._action_low, self._action_high = space, space.low.astype(float), space.high.astype(float)
+        bounded = np.empty(act.shape)
+        # The finite check and np.clip in one compiled pass (kernels.bound_action_reference).
+        if not kernels.bound_action(act, self._action_low, self._action_high, bounded):
+            raise ValueError(
+                f"action contains NaN or infinite values: {act!r}; the robot was not moved "
+                "(check the policy's output)"
+            )
+        return bounded
 
     # -- the control loop -----------------------------------------------------------------------
 

@@ -39,6 +39,26 @@ def limit_command(qd_nominal, previous, qd_max, dqd_max, out, ctrl):  # pragma: 
         ctrl[j] = v
 
 
+def bound_action_reference(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray | None:
+    """The action within ``[low, high]`` (np.clip's order: the lower bound, then the upper), or
+    None where an entry is not finite."""
+    if not np.isfinite(action).all():
+        return None
+    return np.minimum(np.maximum(action, low), high)
+
+
+@numba.njit(cache=True, nogil=True)
+def bound_action(action, low, high, out):  # pragma: no cover - compiled
+    """:func:`bound_action_reference` into ``out``: False, with nothing written, where an
+    entry is not finite."""
+    for i in range(action.shape[0]):
+        if not math.isfinite(action[i]):
+            return False
+    for i in range(action.shape[0]):
+        out[i] = min(max(action[i], low[i]), high[i])
+    return True
+
+
 # -- the person's body -----------------------------------------------------------------------
 
 

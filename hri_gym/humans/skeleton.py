@@ -132,9 +132,9 @@ class HumanPose:
                 or valid.flags.writeable):
             raise ValueError("from_masked takes masked_readonly's (9, 3) and (9,) read-only arrays")
         pose = object.__new__(cls)
-        for name, value in (("positions", positions), ("valid", valid), ("time", float(time)),
-                            ("camera_covered", bool(camera_covered))):
-            object.__setattr__(pose, name, value)
+        # The frozen dataclass's fields set in its __dict__ at once (four object.__setattr__
+        # calls cost 4x as much, once per camera frame).
+        pose.__dict__.update(positions=positions, valid=valid, time=float(time), camera_covered=bool(camera_covered))
         return pose
 
     @property
