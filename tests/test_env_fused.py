@@ -109,8 +109,8 @@ def test_past_the_end_of_a_clip_the_fused_tick_holds_the_last_frame() -> None:
     assert len(clip) / 30.0 < 0.5 * 60 * 0.02
     runs = [_rollout(StaticTargetEnv(human=ArrayHuman(clip)), fused, 60) for fused in (True, False)]
     _same(*runs)
-    # A plain tick only at the camera's new frames, the held stretch included.
-    assert runs[0]["python_ticks"] < 0.1 * runs[0]["ticks"]
+    # No plain tick, the held stretch included (the env holds the last frame in Python).
+    assert runs[0]["python_ticks"] == 0
 
 
 class _Stall(ArrayHuman):
@@ -244,6 +244,15 @@ def test_a_source_with_its_own_key_frame_rule_has_no_table() -> None:
     assert _Stall(clip).keyframe_table() is None and _ShiftedClock(clip).keyframe_table() is None
     assert PerceivedHuman(_Stall(clip), PerceptionModel()).keyframe_table() is None
     assert PerceivedHuman(ArrayHuman(clip), PerceptionModel()).keyframe_table() is not None
+    patched = ArrayHuman(clip)
+    patched.keyframes = _Stall(clip).keyframes  # type: ignore[method-assign]  # an instance's own rule
+    assert patched.keyframe_table() is None
+
+    class _OwnRule(PerceivedHuman):
+        def keyframes(self, t: float) -> tuple[int, np.ndarray, np.ndarray, float] | None:
+            return None
+
+    assert _OwnRule(ArrayHuman(clip), PerceptionModel()).keyframe_table() is None
 
 
 def test_a_deep_copy_resets_its_own_data() -> None:
@@ -268,3 +277,10 @@ def test_a_task_whose_terms_disagree_with_its_size_gets_a_clear_error() -> None:
 
     with pytest.raises(RuntimeError, match="_task_observation_size"):
         _Wrong().reset(seed=0)
+
+    class _ShortTarget(StaticTargetEnv):
+        def current_target(self) -> np.ndarray:
+            return np.zeros(2)
+
+    with pytest.raises(RuntimeError, match=r"target \(2,\) \(3 expected\)"):
+        _ShortTarget().reset(seed=0)

@@ -298,7 +298,8 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
 
     def _bounded_action(self, action: npt.ArrayLike) -> np.ndarray:
         """``action`` as a new float64 array within the action space's bounds, or ValueError
-        naming what is wrong (the robot not moved)."""
+        naming what is wrong (the robot not moved). The bounds are read once per action space
+        object: assign a new ``action_space`` to change them, not its arrays in place."""
         if np.iscomplexobj(action):  # float() would silently drop the imaginary part
             raise ValueError(
                 f"action must be real numbers; got the complex {np.asarray(action)!r}; the robot "
@@ -338,11 +339,10 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         try:
             while done < self.n_substeps:
                 if fused:
-                    # The kernel settles the kinematics after the step's last tick (not with a
-                    # tick controller: its kernel does not).
+                    self._settled = False  # _run_ticks sets it where its kernel settled the kinematics
                     ticks, why = self._run_ticks(motion, self.n_substeps - done)
                     done += ticks
-                    settled = why == kernels.TICKS_DONE and self.tick_controller is None
+                    settled = self._settled
                     if why == kernels.TICKS_CONTACT:
                         collision = True
                         contacts = self._human_contacts()
@@ -466,14 +466,14 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         # made costs a Python call to numba's unpickler, each time).
         obs = np.empty(self._observation_size)
         task = np.asarray(self._task_observation(), dtype=float)
+        target = np.asarray(self.current_target(), dtype=float)
         if not kernels.observation(
-            self._qpos, self._qpos_idx, self._qvel, self._qvel_idx, self._ee_xpos,
-            np.asarray(self.current_target(), dtype=float), task, seen.positions, seen.valid,
-            self.data.time - seen.time, obs,
+            self._qpos, self._qpos_idx, self._qvel, self._qvel_idx, self._ee_xpos, target, task, seen.positions,
+            seen.valid, self.data.time - seen.time, obs,
         ):
             raise RuntimeError(
-                f"the task's observation terms have {task.shape} values, not the "
-                f"{self._task_observation_size()} of _task_observation_size(): make the two agree"
+                f"the task's observation terms have shape {task.shape} (_task_observation_size() says "
+                f"{self._task_observation_size()}) and its target {target.shape} (3 expected): make them agree"
             )
         return obs
 

@@ -35,6 +35,7 @@ class FusedLoop:
     _body_clock_ok: bool
     _body_frame: int
     _body_held: bool
+    _settled: bool
     _human_frame_index: int
     _ee_site: int
     _ee_xmat: np.ndarray
@@ -68,10 +69,11 @@ class FusedLoop:
         ), (d.mocap_pos, d.mocap_quat, self.body.first, self.body.torso), self._cartesian.scratch
 
     def _run_ticks(self, motion: np.ndarray, n: int) -> tuple[int, int]:
-        """Up to ``n`` ticks of :meth:`_control_tick` (no tick controller) in one compiled call
-        (:func:`kernels.run_ticks`, which says when it returns early and why). ``n`` is the rest
-        of the step: without a tick controller, all ``n`` done (``TICKS_DONE``), the kernel
-        brings the kinematics up to date, as the step's end does."""
+        """Up to ``n`` ticks of :meth:`_control_tick` in one compiled call: of
+        :func:`kernels.run_ticks`, or of the compiled tick controller's (which say when they
+        return early and why). ``n`` is the rest of the step: without a tick controller, all
+        ``n`` done, the kernel brings the kinematics up to date, as the step's end does, and
+        ``_settled`` says so."""
         assert self._fused_args is not None
         mj, body, scratch = self._fused_args
         if not self._body_clock_ok or self._body_frame < 0:
@@ -105,10 +107,12 @@ class FusedLoop:
             (frames, _, loop), advance = table, True
         if self._advance_args is None:  # the body's arrays, set up by its first set_keyframes
             self._advance_args = self.body.advance_arguments(self.model)
-            assert self._advance_args is not None, "the fused tick runs after the first key frames"
+            if self._advance_args is None:
+                raise RuntimeError("the fused tick ran before the person's first key frames were set up")
         ticks, why = kernels.run_ticks(n, *args, frames, loop, self._key_out, *self._advance_args, True)  # type: ignore[call-arg]  # numba dispatcher
         if advance:
             self._body_frame = int(self._key_out[0])
+        self._settled = why == kernels.TICKS_DONE  # the kernel settled the kinematics (settle=True)
         return int(ticks), int(why)
 
     def _set_body_keys(self, t: float) -> float | None:
@@ -137,9 +141,9 @@ class FusedLoop:
 
     def _prepare_fused_tick(self, t: float) -> bool:
         """What the plain tick does first at ``t`` outside the physics: the person's new key
-        frames and camera frame. Whether the fused tick can then run the tick (False: the
-        plain tick must, e.g. past the end of a clip, where the key frame stops following
-        the clock)."""
+        frames and, for a tick controller, camera frame. Whether the fused tick can then run
+        the tick (False: the plain tick must, e.g. past the end of a clip, where the key frame
+        stops following the clock)."""
         if self._set_body_keys(t) is None or not self._body_clock_ok:
             return False
         # A new camera frame for the tick controller (without one, the step's end reads the

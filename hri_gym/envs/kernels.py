@@ -209,9 +209,11 @@ def observation(  # pragma: no cover - compiled; held to HRIEnv._observation_ref
     velocities, the end-effector and the target relative to it, the task's own terms, the
     person's camera frame (``seen`` ``(J, 3)`` positions, 0 where ``valid`` is False, then
     the ``(J,)`` valid flags) and its age, into ``out``: False, with nothing written, where
-    ``out`` is not ``n_q + n_v + 6 + n_t + 4 J + 1`` long."""
+    ``out`` is not ``n_q + n_v + 6 + n_t + 4 J + 1`` long, ``ee`` or ``target`` not 3 or
+    ``valid`` not ``J`` (compiled code reads past an array's end without an error)."""
     n_q, n_v, n_t, n_j = qpos_idx.shape[0], qvel_idx.shape[0], task.shape[0], seen.shape[0]
-    if out.shape[0] != n_q + n_v + 6 + n_t + 4 * n_j + 1 or valid.shape[0] != n_j:
+    if (out.shape[0] != n_q + n_v + 6 + n_t + 4 * n_j + 1 or valid.shape[0] != n_j or ee.shape[0] != 3
+            or target.shape[0] != 3):
         return False
     for i in range(n_q):
         out[i] = qpos[qpos_idx[i]]

@@ -170,6 +170,9 @@ class PerceivedHuman(HumanSource):
         return self.source.keyframes(t)
 
     def keyframe_table(self) -> tuple[np.ndarray, float, bool] | None:
+        # The source's, while keyframes() is the source's too (not overridden here).
+        if getattr(self.keyframes, "__func__", None) is not PerceivedHuman.keyframes:
+            return None
         return self.source.keyframe_table()
 
     def _rng(self, k: int) -> np.random.Generator:

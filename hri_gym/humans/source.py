@@ -46,7 +46,11 @@ class HumanSource(ABC):
 
     @abstractmethod
     def observe(self, t: float) -> HumanPose:
-        """Sensor view at ``t``: latest delivered frame (its ``time`` is the capture time)."""
+        """Sensor view at ``t``: latest delivered frame (its ``time`` is the capture time).
+
+        What it returns depends on ``t`` only, not on how often or at which times before it
+        was asked (the env asks at every camera frame or once per policy step, as its tick
+        needs; a live source's frames are the clock's)."""
 
     @property
     def duration(self) -> float | None:
@@ -196,7 +200,8 @@ class ArrayHuman(HumanSource):
         return n - 1, self._truth[n - 1], self._truth[n - 1], 0.0
 
     def keyframe_table(self) -> tuple[np.ndarray, float, bool] | None:
-        if type(self).keyframes is not ArrayHuman.keyframes:  # a subclass with a rule of its own
+        # Not for a subclass (or an instance) with a key-frame rule of its own.
+        if getattr(self.keyframes, "__func__", None) is not ArrayHuman.keyframes:
             return None
         return self._truth, self.rate_hz, self.loop
 

@@ -161,7 +161,7 @@ class CompiledTick:
 
     def run(self, n: int, data: mujoco.MjData, frame: HumanPose | None, args: tuple[Any, ...]) -> tuple[int, int]:
         """Up to ``n`` ticks of the env's fused loop (``args``: what
-        :func:`~hri_gym.envs.kernels.run_ticks` takes after ``n``) with the filter, the
+        :func:`~hri_gym.envs.kernels.run_ticks` takes after ``n``, up to ``human_geoms``) with the filter, the
         person's camera frame ``frame`` taken in first (as the Python tick takes it in);
         ``(ticks done, why)`` as it returns them (0 ticks and ``TICKS_PYTHON`` where the
         Python tick must run the next one)."""
