@@ -122,3 +122,19 @@ def test_motion_mlp_matches_its_numpy(batch: int) -> None:
             np.testing.assert_array_equal(a, b, err_msg=name)
         assert not got.ok[0]
         assert batch == 1 or got.ok.any()
+
+
+def test_point_sigma_is_its_numpy_and_einsums_norm() -> None:
+    from hri_gym.humans.prediction.base import Prediction
+
+    rng = np.random.default_rng(4)
+    for i in range(200):
+        sigma = np.abs(rng.normal(0.0, 10.0 ** rng.uniform(-5, 1), (50, 9, 3)))
+        if i % 3 == 0:  # the baselines' sigma: the same on every axis
+            sigma[..., 1:] = sigma[..., :1]
+        sigma[0, 0] = 0.0
+        p = Prediction(np.zeros((50, 9, 3)), sigma, 30.0, 0.0)
+        np.testing.assert_array_equal(p.point_sigma, p.point_sigma_reference())
+        # einsum's own norm to 1 ulp (to the bit where numpy sums in this order, as on x86-64)
+        np.testing.assert_array_max_ulp(p.point_sigma, np.sqrt(np.einsum("hjc,hjc->hj", sigma, sigma)), maxulp=1)
+        assert not p.point_sigma.flags.writeable

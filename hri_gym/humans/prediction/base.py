@@ -135,10 +135,19 @@ class Prediction:
         """``(H, 9)`` Euclidean norm of the per-axis sigma of each point, metres.
 
         The ``sigma`` of thesis eq. 5.31: ``d_safe = d_safe_region + K_sigma * point_sigma``.
+        One compiled pass (:meth:`point_sigma_reference` is the numpy version).
         """
-        s = np.sqrt(np.einsum("hjc,hjc->hj", self.sigma, self.sigma))
+        s = np.empty(self.sigma.shape[:2])
+        kernels.point_norms(self.sigma, s)
         s.setflags(write=False)
         return s
+
+    def point_sigma_reference(self) -> np.ndarray:
+        """:attr:`point_sigma` in numpy: ``sqrt((x^2 + z^2) + y^2)``, the order in which
+        ``np.einsum("hjc,hjc->hj", sigma, sigma)`` sums the three on x86-64 (the tests hold
+        the two to 1 ulp, to the bit where numpy sums so)."""
+        x, y, z = self.sigma[..., 0], self.sigma[..., 1], self.sigma[..., 2]
+        return np.sqrt((x * x + z * z) + y * y)
 
 
 # --------------------------------------------------------------------------------------------

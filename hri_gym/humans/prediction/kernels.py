@@ -93,6 +93,15 @@ def growing_sigma(sigma_rate, rate_hz, ahead, stale, sigma):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
+def point_norms(sigma, out):  # pragma: no cover - compiled; Prediction.point_sigma_reference
+    """``out[h, j]``: the Euclidean norm of ``sigma[h, j]`` ``(3,)``, summed as its reference."""
+    for h in range(sigma.shape[0]):
+        for j in range(sigma.shape[1]):
+            x, y, z = sigma[h, j, 0], sigma[h, j, 1], sigma[h, j, 2]
+            out[h, j] = math.sqrt((x * x + z * z) + y * y)
+
+
+@numba.njit(cache=True, nogil=True)
 def heading(positions, valid, left, right, frames, min_width, yaw, ok):  # pragma: no cover - compiled; representation.estimate_heading
     """:func:`~hri_gym.humans.prediction.representation.estimate_heading` of ``(B, T, 9, 3)``
     windows into ``(B,)`` ``yaw`` (rad) and ``ok``: the mean shoulder line (``left`` minus
