@@ -15,7 +15,7 @@ from hri_gym.validation import finite_vector
 
 #: The task's (empty) observation terms: one read-only array, not a new one each step.
 _NO_TERMS = np.zeros(0)
-_NO_TERMS.flags.writeable = False
+_NO_TERMS.setflags(write=False)
 
 
 class StaticTargetEnv(HRIEnv):

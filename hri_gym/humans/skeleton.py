@@ -133,7 +133,7 @@ class HumanPose:
             raise ValueError("from_masked takes masked_readonly's (9, 3) and (9,) read-only arrays")
         pose = object.__new__(cls)
         # The frozen dataclass's fields set in its __dict__ at once (four object.__setattr__
-        # calls cost 4x as much, once per camera frame).
+        # calls cost twice as much, once per camera frame).
         pose.__dict__.update(positions=positions, valid=valid, time=float(time), camera_covered=bool(camera_covered))
         return pose
 
