@@ -180,15 +180,19 @@ def test_kernel_contact_check_reads_mujoco_contacts() -> None:
     assert checked
 
 
-def test_a_deep_copy_steps_its_own_data() -> None:
+def _stepped_and_copied() -> tuple[StaticTargetEnv, StaticTargetEnv, np.ndarray]:
+    """An env five steps in, its deep copy, and the original's joint positions at the copy."""
     import copy
 
     env = StaticTargetEnv(human=_walk_into_robot())
     env.reset(seed=0)
     for _ in range(5):
         env.step(np.full(3, 0.1))
-    twin = copy.deepcopy(env)
-    before = env.data.qpos.copy()
+    return env, copy.deepcopy(env), env.data.qpos.copy()
+
+
+def test_a_deep_copy_steps_its_own_data() -> None:
+    env, twin, before = _stepped_and_copied()
     for _ in range(10):
         twin.step(np.full(3, 0.2))
     np.testing.assert_array_equal(env.data.qpos, before)  # the original did not move
@@ -256,14 +260,7 @@ def test_a_source_with_its_own_key_frame_rule_has_no_table() -> None:
 
 
 def test_a_deep_copy_resets_its_own_data() -> None:
-    import copy
-
-    env = StaticTargetEnv(human=_walk_into_robot())
-    env.reset(seed=0)
-    for _ in range(5):
-        env.step(np.full(3, 0.1))
-    twin = copy.deepcopy(env)
-    before = env.data.qpos.copy()
+    env, twin, before = _stepped_and_copied()
     obs, info = twin.reset(seed=1)
     np.testing.assert_array_equal(env.data.qpos, before)  # the original was not reset
     np.testing.assert_array_equal(info["ee_position"], twin.data.site_xpos[twin._ee_site])

@@ -29,23 +29,6 @@ def test_limit_command_matches_reference() -> None:
         assert not ctrl[7:].any()
 
 
-def test_bound_action_matches_reference() -> None:
-    rng = np.random.default_rng(1)
-    low = np.array([-0.5, -0.5, -0.5, -1.0])
-    for i in range(500):
-        action = rng.normal(0.0, 0.6, 4)
-        action[i % 4] = (0.0, -0.0, 0.5, -1.0, np.nan, np.inf, -np.inf, 2.0)[i % 8]
-        out = np.full(4, 7.0)
-        ok = kernels.bound_action(action, low, -low, out)
-        expected = kernels.bound_action_reference(action, low, -low)
-        if expected is None:
-            assert not ok and (out == 7.0).all()  # refused, nothing written
-        else:
-            assert ok
-            np.testing.assert_array_equal(out, expected)
-            assert np.array_equal(np.signbit(out), np.signbit(expected))
-
-
 def test_body_blend_matches_reference() -> None:
     env = gym.make("hri_gym/StaticTarget-v0")
     base = env.unwrapped

@@ -309,17 +309,15 @@ class HRIEnv(FusedLoop, gym.Env[np.ndarray, np.ndarray], ABC):
         space = self.action_space
         if act.shape != space.shape:
             raise ValueError(f"action must have shape {space.shape}; got {act.shape}")
-        if space is not self._clipped_space:  # its bounds in float64, once
-            assert isinstance(space, gym.spaces.Box)
-            self._clipped_space, self._action_low, self._action_high = space, space.low.astype(float), space.high.astype(float)
-        bounded = np.empty(act.shape)
-        # The finite check and np.clip in one compiled pass (kernels.bound_action_reference).
-        if not kernels.bound_action(act, self._action_low, self._action_high, bounded):
+        if not all_finite(act):
             raise ValueError(
                 f"action contains NaN or infinite values: {act!r}; the robot was not moved "
                 "(check the policy's output)"
             )
-        return bounded
+        if space is not self._clipped_space:  # its bounds in float64, once: a float32 clip costs 2x
+            assert isinstance(space, gym.spaces.Box)
+            self._clipped_space, self._action_low, self._action_high = space, space.low.astype(float), space.high.astype(float)
+        return np.minimum(np.maximum(act, self._action_low), self._action_high)  # np.clip, without its overhead
 
     # -- the control loop -----------------------------------------------------------------------
 

@@ -109,10 +109,10 @@ class FusedLoop:
             self._advance_args = self.body.advance_arguments(self.model)
             if self._advance_args is None:
                 raise RuntimeError("the fused tick ran before the person's first key frames were set up")
-        ticks, why = kernels.run_ticks(n, *args, frames, loop, self._key_out, *self._advance_args, True)  # type: ignore[call-arg]  # numba dispatcher
+        ticks, why = kernels.run_ticks(n, *args, frames, loop, self._key_out, True, *self._advance_args)
         if advance:
             self._body_frame = int(self._key_out[0])
-        self._settled = why == kernels.TICKS_DONE  # the kernel settled the kinematics (settle=True)
+        self._settled = why == kernels.TICKS_DONE  # the kernel settled the kinematics (settle: True)
         return int(ticks), int(why)
 
     def _set_body_keys(self, t: float) -> float | None:

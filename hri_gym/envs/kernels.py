@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 from hri_gym.envs import native
+from hri_gym.humans.source import frame_pair
 
 # -- the robot's command limits --------------------------------------------------------------
 
@@ -37,26 +38,6 @@ def limit_command(qd_nominal, previous, qd_max, dqd_max, out, ctrl):  # pragma: 
         v = min(v, previous[j] + dqd_max[j])
         out[j] = v
         ctrl[j] = v
-
-
-def bound_action_reference(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray | None:
-    """The action within ``[low, high]`` (np.clip's order: the lower bound, then the upper), or
-    None where an entry is not finite."""
-    if not np.isfinite(action).all():
-        return None
-    return np.minimum(np.maximum(action, low), high)
-
-
-@numba.njit(cache=True, nogil=True)
-def bound_action(action, low, high, out):  # pragma: no cover - compiled
-    """:func:`bound_action_reference` into ``out``: False, with nothing written, where an
-    entry is not finite."""
-    for i in range(action.shape[0]):
-        if not math.isfinite(action[i]):
-            return False
-    for i in range(action.shape[0]):
-        out[i] = min(max(action[i], low[i]), high[i])
-    return True
 
 
 # -- the person's body -----------------------------------------------------------------------
@@ -251,8 +232,7 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
     pos_a, pos_d, quat_a, quat_d, mocap_pos, mocap_quat, first, torso,
     cartesian, motion, site, site_xmat, goal, gain, jacp, jacr, jac, rot_err, twist, jjt, damping_eye, sol,
     qd_nominal, previous, qd_max, dqd_max, ctrl, robot_geoms, human_geoms,
-    frames, loop, key_out, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders, spine, seg_radius,
-    min_half, half_depth, torso_mat, size_a, geom_size, geom_rbound, geom_aabb, g0, torso_geom, settle,
+    frames, loop, key_out, settle, *keys,
 ):
     """Up to ``n`` control ticks of ``HRIEnv._control_tick`` without a tick controller, in
     one call: the body blend, the Cartesian resolve (``cartesian``; else ``motion`` is the
@@ -264,18 +244,15 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
     ``seen_rate``; rate 0 and frame 0: never) would change, leaving that tick undone, and
     after a tick with a robot-human contact. With ``frames`` (the source's ``(T, 9, 3)``
     key frames, :meth:`~hri_gym.humans.HumanSource.keyframe_table`; none: ``(0, 9, 3)``) it
-    sets a new key frame up itself (:func:`advance_keyframe`, the rest of the arguments)
-    where there is one after it, and leaves the last one set up in ``key_out[0]``. With
+    sets a new key frame up itself (:func:`advance_keyframe`; ``keys``: what :func:`keyframes`
+    takes after the two frames, ``HumanBody.advance_arguments``) where there is one after it,
+    and leaves the last one set up in ``key_out[0]``. With
     ``settle``, all ``n`` ticks done, it brings the kinematics up to date (``mj_kinematics``:
     ``mj_step`` leaves them one integration behind), as the env does at the end of a step.
     """
     for i in range(n):
         if frames.shape[0]:
-            key_frame = advance_keyframe(
-                time[0], key_frame, key_rate, frames, loop, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends,
-                shoulders, spine, seg_radius, min_half, half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d,
-                geom_size, geom_rbound, geom_aabb, g0, torso_geom,
-            )
+            key_frame = advance_keyframe(time[0], key_frame, key_rate, frames, loop, keys)
             key_out[0] = key_frame
         if not tick_command(
             m_ptr, d_ptr, time, key_frame, key_rate, seen_frame, seen_rate, pos_a, pos_d, quat_a, quat_d,
@@ -294,22 +271,17 @@ def run_ticks(  # pragma: no cover - compiled; held to HRIEnv._control_tick by t
 
 
 @numba.njit(cache=True)
-def advance_keyframe(  # pragma: no cover - compiled; ArrayHuman.keyframes then HumanBody.set_keyframes
-    t, key_frame, key_rate, frames, loop, last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders, spine,
-    seg_radius, min_half, half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d, geom_size, geom_rbound,
-    geom_aabb, g0, torso_geom,
-):
+def advance_keyframe(t, key_frame, key_rate, frames, loop, keys):  # pragma: no cover - compiled; ArrayHuman.keyframes then HumanBody.set_keyframes
     """The key frame at ``t``: where it is not ``key_frame`` and its next frame is in
     ``frames`` (or they ``loop``), ``ArrayHuman.keyframes(t)``'s two frames set up by
-    :func:`keyframes` (what ``HRIEnv`` does at the frame in Python); else ``key_frame``
-    unchanged (the end of a clip: the env holds the last frame in Python)."""
+    :func:`keyframes` with ``keys`` (what ``HRIEnv`` does at the frame in Python); else
+    ``key_frame`` unchanged (the end of a clip: the env holds the last frame in Python)."""
     k = int(max(t, 0.0) * key_rate)
     n = frames.shape[0]
     if k == key_frame or not (loop or k + 1 < n):
         return key_frame
-    keyframes(frames[k % n], frames[(k + 1) % n], last_b, pos_b, quat_b, size_b, seg_a, seg_b, ends, shoulders,
-              spine, seg_radius, min_half, half_depth, torso_mat, pos_a, quat_a, size_a, pos_d, quat_d, geom_size,
-              geom_rbound, geom_aabb, g0, torso_geom)
+    i, j = frame_pair(k, n, loop)
+    keyframes(frames[i], frames[j], *keys)
     return k
 
 

@@ -207,25 +207,29 @@ class HumanBody:
         if not native.available():  # part_states calls MuJoCo from compiled code
             self.set_keyframes_reference(model, a, b)
             return
-        (pos_a, quat_a, size_a), geoms = self._keys_a, (model.geom_size, model.geom_rbound, model.geom_aabb)
         kernels.keyframes(
-            np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), *self._keys_b,
-            *self._kernel_maps, _MIN_HALF, TORSO_HALF_DEPTH, self._torso_mat, pos_a, quat_a, size_a, self._pos_d,
-            self._quat_d, *geoms, self._seg_geoms.start, self._torso_geom,
+            np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), *self._keyframe_state(model)
         )
         # The blend starts at frame a's states (keyframes wrote them to _keys_a).
-        self._pos_a, self._quat_a = pos_a, quat_a
+        self._pos_a, self._quat_a = self._keys_a[0], self._keys_a[1]
+
+    def _keyframe_state(self, model: mujoco.MjModel) -> tuple[Any, ...]:
+        """:func:`kernels.keyframes`' arguments after the two frames: frame b carried to the
+        next call and its states, the part tables, the blend's arrays it writes and the geoms
+        it sizes."""
+        return (
+            *self._keys_b, *self._kernel_maps, _MIN_HALF, TORSO_HALF_DEPTH, self._torso_mat, *self._keys_a,
+            self._pos_d, self._quat_d, model.geom_size, model.geom_rbound, model.geom_aabb, self._seg_geoms.start,
+            self._torso_geom,
+        )
 
     def advance_arguments(self, model: mujoco.MjModel) -> tuple[Any, ...] | None:
-        """What :func:`kernels.run_ticks` takes after ``key_out`` to set key frames up itself
-        (:func:`kernels.advance_keyframe`, as :meth:`set_keyframes` does), or None before
-        :meth:`set_keyframes` set the blend's arrays to the ones it writes."""
+        """What :func:`kernels.run_ticks` takes last to set key frames up itself
+        (:func:`kernels.advance_keyframe`: :meth:`set_keyframes`' kernel on these), or None
+        before :meth:`set_keyframes` set the blend's arrays to the ones it writes."""
         if self._pos_a is not self._keys_a[0] or self._quat_a is not self._keys_a[1]:
             return None
-        return (
-            *self._keys_b, *self._kernel_maps, _MIN_HALF, TORSO_HALF_DEPTH, self._torso_mat, self._keys_a[2],
-            model.geom_size, model.geom_rbound, model.geom_aabb, self._seg_geoms.start, self._torso_geom,
-        )
+        return self._keyframe_state(model)
 
     def set_keyframes_reference(self, model: mujoco.MjModel, a: np.ndarray, b: np.ndarray) -> None:
         """:meth:`set_keyframes` in numpy (its state apart from the compiled version's)."""

@@ -244,6 +244,15 @@ class ArrayHuman(HumanSource):
         return pose
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def frame_pair(k, n, loop):  # pragma: no cover - compiled; ArrayHuman._index of k and k + 1
+    """The indices of frames ``k`` and ``k + 1`` of ``n``: wrapped with ``loop``, else held at
+    the ends (the compiled callers' copy of :meth:`ArrayHuman._index`)."""
+    if loop:
+        return k % n, (k + 1) % n
+    return min(max(k, 0), n - 1), min(max(k + 1, 0), n - 1)
+
+
 @numba.njit(cache=True, nogil=True)
 def _blend_frames(frames, t, rate_hz, loop, out):  # pragma: no cover - compiled; ArrayHuman.positions_at_reference
     """The ``(9, 3)`` pose at ``t`` (s) between the two ``(T, 9, 3)`` frames around it, held at
@@ -251,11 +260,7 @@ def _blend_frames(frames, t, rate_hz, loop, out):  # pragma: no cover - compiled
     s = max(t, 0.0) * rate_hz
     k = int(s)
     w = s - k
-    n = frames.shape[0]
-    if loop:
-        i, j = k % n, (k + 1) % n
-    else:
-        i, j = min(max(k, 0), n - 1), min(max(k + 1, 0), n - 1)
+    i, j = frame_pair(k, frames.shape[0], loop)
     for p in range(frames.shape[1]):
         for c in range(3):
             a = frames[i, p, c]

@@ -168,11 +168,7 @@ def _located_rows(  # pragma: no cover - compiled; held to the guard's query and
     floats, ints, zero, region_active, margin_out, active, eta, one_jacobian, min_scale, floor_height,
     floor_eta, grad, h, scale, region, pose,
 ):
-    """``critical_into``, ``region_margin`` and ``_rows_pass`` (no person velocity) in one call.
-
-    numba caches this function's machine code with the kernels it calls, keyed on this file
-    only: a change to ``critical_into``'s arrays must touch this file too (README, Development).
-    Last: the obstacle's slots coordinate-major, ``(R, 3, K)`` (issue 16, session 8)."""
+    """``critical_into``, ``region_margin`` and ``_rows_pass`` (no person velocity) in one call."""
     critical_into(
         points, a, u, inv_uu, zero_len, ds_a, ds_slope, slot_pose, tri_p0, tri_n, tri_m1, tri_m2, tri_ds,
         tri_pose, floats, ints,
